@@ -11,12 +11,16 @@ same machine load, which is recorded (``os.getloadavg``) before and after each r
 - lockstep at 1 kHz, the four nodes (road_profile, bus_dynamics, ehers_units, metrics; no recorder);
 - real-time mode at 1 kHz, the four nodes;
 - real-time mode at 1 kHz with ``examples/external_rig.py`` in place of ehers_units and
-  ``examples/semi_active_controller.py`` commanding the load resistance (the HIL case).
+  ``examples/semi_active_controller.py`` commanding the load resistance (the HIL case);
+- the same with ``--priority N`` (default 20): the bus's ``realtime_priority`` and the examples' ``--priority``,
+  SCHED_FIFO for the graph's process and the two examples (a tree without them: recorded as not supported).
 
 Each run is a ``--duration-s`` scored episode (+ 2 s warm-up) after a short unmeasured one (the nodes'
 compiled kernels loaded). Reported: steps per second and real-time factor of the stepping loop
-(bus_dynamics' clock, handshake excluded), late steps and step-start jitter (p99, max) in real time, and
-the CPU time each process used per step (user + system, all its threads, DDS included, from /proc).
+(bus_dynamics' clock, handshake excluded), late steps (and their share of the steps) and step-start jitter
+(p99, max, mean) in real time, and the CPU time each process used per step (user + system, all its threads,
+DDS included, from /proc). ``--graph-in-one-process`` runs both trees' graphs with their nodes in one process
+(``Graph(one_process=True)``; the rig and the controller are their own processes anyway).
 ``--before none`` measures this tree alone. ``--with-engine`` adds the in-process engine at 1 kHz,
 ``--breakdown`` the per-step pieces timed in one process (:func:`step_breakdown`), ``--floor`` the DDS cost
 of one message between two processes and between two nodes of one process (:func:`dds_floor`).
@@ -39,10 +43,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("steps", "steps_per_s", "real_time_factor", "wall_time_s", "late_steps", "jitter_p99_s", "jitter_max_s",
-        "jitter_mean_s", "a_v", "ENG")
-#: The runs of one round: (label, mode, step s, with the external rig and the controller).
-RUNS = (("lockstep 1 kHz", "lockstep", 1e-3, False), ("real time 1 kHz", "realtime", 1e-3, False),
-        ("real time 1 kHz, external rig + controller", "realtime", 1e-3, True))
+        "jitter_mean_s", "realtime_priority", "a_v", "ENG")
+#: The runs of one round: (label, mode, step s, with the external rig and the controller, SCHED_FIFO).
+RUNS = (("lockstep 1 kHz", "lockstep", 1e-3, False, False), ("real time 1 kHz", "realtime", 1e-3, False, False),
+        ("real time 1 kHz, external rig + controller", "realtime", 1e-3, True, False),
+        ("real time 1 kHz, external rig + controller, SCHED_FIFO", "realtime", 1e-3, True, True))
 
 
 def process_cpu_s(pid: int) -> float:
@@ -52,7 +57,7 @@ def process_cpu_s(pid: int) -> float:
 
 
 # ------------------------------------------------------------------------------ one tree, one round
-def _measure(graph, conditions, mode: str, ehers, outside: dict[str, int]) -> dict:
+def _measure(graph, conditions, mode: str, ehers, outside: dict[str, int], bus: dict) -> dict:
     processes = {node.name: node.process.pid for node in graph.launcher.processes} | outside
     # unmeasured, in lockstep with a long step timeout: a fresh tree's nodes compile their kernels on the first
     # step (tens of seconds on a loaded machine); then the measured one with the packaged timeout
@@ -61,18 +66,19 @@ def _measure(graph, conditions, mode: str, ehers, outside: dict[str, int]) -> di
     cpu_before = {name: process_cpu_s(pid) for name, pid in processes.items()}
     load_before = os.getloadavg()[0]
     started = time.perf_counter()
-    result = graph.run_episode(conditions, ehers=ehers, mode=mode, bus={"step_timeout_s": 5.0})
+    result = graph.run_episode(conditions, ehers=ehers, mode=mode, bus={"step_timeout_s": 5.0, **bus})
     wall = time.perf_counter() - started
     cpu_us = {name: (process_cpu_s(pid) - cpu_before[name]) / conditions.total_steps * 1e6
               for name, pid in processes.items()}
-    return {"episode_wall_s": wall, **{key: result[key] for key in KEYS if key in result},
+    late = {"late_share": result["late_steps"] / result["steps"]} if "late_steps" in result and result.get("steps") else {}
+    return {"episode_wall_s": wall, **{key: result[key] for key in KEYS if key in result}, **late,
             "cpu_us_per_step": {**cpu_us, "all": sum(cpu_us.values())},
             "load_average_1min": [load_before, os.getloadavg()[0]]}
 
 
-def run_round(duration_s: float, one_process: bool = False) -> list[dict]:
+def run_round(duration_s: float, one_process: bool = False, priority: int = 20) -> list[dict]:
     """The :data:`RUNS` on the tree this process imports (its PYTHONPATH), one graph per configuration
-    (``one_process``: the graph's nodes in one process, ``--one-process``)."""
+    (``one_process``: the graph's nodes in one process; ``priority``: the SCHED_FIFO priority of the last run)."""
     from ehers_interfaces.conditions import EpisodeConditions
     from ehers_bringup.graph import Graph
     from ehers_bringup.launch import wait_for_line
@@ -81,7 +87,13 @@ def run_round(duration_s: float, one_process: bool = False) -> list[dict]:
     ehers = load_ehers_parameters()
     tree = Path(sys.modules["ehers_bringup"].__file__).resolve().parents[1]
     rows = []
-    for label, mode, step_s, with_rig in RUNS:
+    supports_priority = ("realtime_priority" in (tree / "ehers_vehicle" / "node.py").read_text()
+                         and "--priority" in (tree / "examples" / "external_rig.py").read_text())
+    for label, mode, step_s, with_rig, fifo in RUNS:
+        if fifo and not supports_priority:
+            rows.append({"run": label, "mode": mode, "rate_hz": round(1.0 / step_s),
+                         "error": "not supported by this tree (no realtime_priority / --priority)"})
+            continue
         conditions = EpisodeConditions(duration_s=duration_s, warmup_s=2.0, step_s=step_s, seed=1)
         with Graph(without=["ehers_units"] if with_rig else (), **({"one_process": True} if one_process else {})) as graph:
             outside: dict[str, subprocess.Popen] = {}
@@ -89,17 +101,19 @@ def run_round(duration_s: float, one_process: bool = False) -> list[dict]:
                 if with_rig:  # a rig that takes the load commands (this tree's) has the controller in the loop
                     rig = tree / "examples" / "external_rig.py"
                     commanded = "load_resistance_cmd" in rig.read_text()
+                    scheduling = ["--priority", str(priority)] if fifo else []
                     for path, arguments in ((rig, []), (tree / "examples" / "semi_active_controller.py",
                                                        ["--units-node", "external_rig"] if commanded else [])):
                         outside[path.stem] = subprocess.Popen(
-                            [sys.executable, str(path), *arguments], env=graph.environment, stdout=subprocess.PIPE,
+                            [sys.executable, str(path), *arguments, *scheduling], env=graph.environment, stdout=subprocess.PIPE,
                             stderr=subprocess.DEVNULL, text=True, start_new_session=True)
                     if commanded:
                         wait_for_line(outside["semi_active_controller"], "connected", 120.0)
                     else:  # the rig ignores the commands: the controller is only load; let it match
                         time.sleep(5.0)
                 row = _measure(graph, conditions, mode, None if with_rig else ehers,  # the rig: no units node
-                               {name: p.pid for name, p in outside.items()})
+                               {name: p.pid for name, p in outside.items()},
+                               {"realtime_priority": priority} if fifo else {})
             except Exception as error:  # noqa: BLE001 - one failed run (a loaded machine) is recorded, not fatal
                 row = {"error": f"{type(error).__name__}: {error}"}
             finally:
@@ -119,10 +133,11 @@ def extract_tree(commit: str, folder: Path) -> Path:
     return folder
 
 
-def run_tree(tree: Path, duration_s: float, one_process: bool = False) -> list[dict]:
+def run_tree(tree: Path, duration_s: float, one_process: bool = False, priority: int = 20) -> list[dict]:
     environment = {**os.environ, "PYTHONPATH": str(tree)}
     completed = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--round", "--duration-s",
-                                str(duration_s), *(["--one-process"] if one_process else [])],
+                                str(duration_s), "--priority", str(priority),
+                                *(["--one-process"] if one_process else [])],
                                env=environment, cwd=tree, stdout=subprocess.PIPE, text=True)
     if completed.returncode:
         raise RuntimeError(f"the round on {tree} failed (exit {completed.returncode})")
@@ -134,9 +149,16 @@ def pairs_table(rounds: list[dict]) -> list[dict]:
     table = []
     for round_ in rounds:
         for before, after in zip(round_["before"], round_["after"]):
-            if "error" in before or "error" in after:
+            if "error" in after:
                 table.append({"run": after["run"], "round": round_["round"],
                               "error": [before.get("error"), after.get("error")]})
+                continue
+            if "error" in before:  # (e.g. a run the old tree cannot do): the new figures alone
+                table.append({"run": after["run"], "round": round_["round"], "error": [before["error"], None],
+                              **{key: [None, after.get(key)] for key in ("steps_per_s", "late_steps", "late_share",
+                                                                        "jitter_p99_s", "jitter_max_s")},
+                              "cpu_us_per_step": [None, after["cpu_us_per_step"]],
+                              "load_average_1min": [None, after["load_average_1min"]]})
                 continue
             table.append({
                 "run": after["run"], "round": round_["round"],
@@ -145,7 +167,9 @@ def pairs_table(rounds: list[dict]) -> list[dict]:
                 "cpu_us_per_step_all": [before["cpu_us_per_step"]["all"], after["cpu_us_per_step"]["all"]],
                 "cpu_ratio_before_over_after": before["cpu_us_per_step"]["all"] / after["cpu_us_per_step"]["all"],
                 "late_steps": [before.get("late_steps"), after.get("late_steps")],
+                "late_share": [before.get("late_share"), after.get("late_share")],
                 "jitter_p99_s": [before.get("jitter_p99_s"), after.get("jitter_p99_s")],
+                "cpu_us_per_step": [before["cpu_us_per_step"], after["cpu_us_per_step"]],
                 "load_average_1min": [before["load_average_1min"], after["load_average_1min"]]})
     return table
 
@@ -332,7 +356,7 @@ def step_breakdown() -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", default="bench/results/graph_rate.json")
-    parser.add_argument("--before", default="3262c41", help="commit to compare with ('none': this tree alone)")
+    parser.add_argument("--before", default="4de8732", help="commit to compare with ('none': this tree alone)")
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--duration-s", type=float, default=20.0)
     parser.add_argument("--with-engine", action="store_true")
@@ -340,11 +364,15 @@ def main() -> None:
     parser.add_argument("--floor", action="store_true", help="also the DDS cost of one message (dds_floor)")
     parser.add_argument("--one-process", action="store_true",
                         help="compare this tree's graph in four processes (before) and in one (after) instead of two trees")
+    parser.add_argument("--graph-in-one-process", action="store_true",
+                        help="run both trees' graphs with their nodes in one process (Graph(one_process=True))")
+    parser.add_argument("--priority", type=int, default=20,
+                        help="SCHED_FIFO priority of the last run (bus realtime_priority, the examples' --priority)")
     parser.add_argument("--round", action="store_true", help=argparse.SUPPRESS)  # one round on this PYTHONPATH
     parser.add_argument("--ping-pong", nargs=2, help=argparse.SUPPRESS)  # one side of dds_floor: ROLE COUNT
     options = parser.parse_args()
     if options.round:
-        print(json.dumps(run_round(options.duration_s, options.one_process)))
+        print(json.dumps(run_round(options.duration_s, options.one_process, options.priority)))
         return
     if options.ping_pong:
         print(json.dumps(ping_pong(options.ping_pong[0], int(options.ping_pong[1]))))
@@ -356,6 +384,7 @@ def main() -> None:
     document = {"machine": {"cpus": os.cpu_count(), "python": platform.python_version()},
                 "before": f"{head}, four processes" if options.one_process else options.before,
                 "after": f"{head}, one process" if options.one_process else head,
+                "graph_in_one_process": options.one_process or options.graph_in_one_process,
                 "scored_duration_s": options.duration_s, "warmup_s": 2.0, "rounds": []}
     with tempfile.TemporaryDirectory(prefix="graph_rate_before_") as folder:
         before = None if options.before == "none" or options.one_process else extract_tree(options.before, Path(folder))
@@ -369,7 +398,7 @@ def main() -> None:
             for name, tree in () if options.one_process else (("before", before), ("after", ROOT)):
                 if tree is not None:
                     print(f"round {index}: {name} ({tree})", file=sys.stderr, flush=True)
-                    round_[name] = run_tree(tree, options.duration_s)
+                    round_[name] = run_tree(tree, options.duration_s, options.graph_in_one_process, options.priority)
             document["rounds"].append(round_)
     if before is not None or options.one_process:
         document["pairs"] = pairs_table(document["rounds"])

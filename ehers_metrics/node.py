@@ -29,6 +29,8 @@ import numpy as np
 
 from ehers_interfaces import batch_contract, wire
 from ehers_metrics import episode_scorer
+from ehers_metrics.comfort import SEAT_WEIGHTINGS
+from ehers_metrics.weighting_digital import settling_time_s
 from ehers_interfaces import topics
 from ehers_metrics.episode_scorer import scoreable_tyre_loads
 from ehers_interfaces.ros_node import EpisodeParticipant, StepLoop, bench_node_class, float_descriptor, main_for
@@ -36,6 +38,8 @@ from ehers_common.validation import ParameterError
 
 #: The node is off the lockstep's critical path: it takes its inputs in batches this far apart, s.
 BATCH_PERIOD_S = 0.02
+#: How often missing steps are looked for once the bus has finished, s.
+OVERDUE_CHECK_S = 0.2
 #: The per-step inputs, by topic (a batch episode takes IMU_BATCH in place of IMU).
 INPUT_TOPICS = (topics.IMU, topics.TYRE_LOAD, topics.GENERATOR)
 BATCH_INPUT_TOPICS = (topics.IMU_BATCH, topics.TYRE_LOAD, topics.GENERATOR)
@@ -63,7 +67,9 @@ class MetricsNode(bench_node_class()):
                   for message_type, topic in ((Imu, topics.IMU), (JointState, topics.TYRE_LOAD), (JointState, topics.GENERATOR),
                                               (JointState, topics.IMU_BATCH))]
         self.create_subscription(DiagnosticStatus, topics.BUS_STATUS, self._on_bus_status, topics.topic_qos(topics.BUS_STATUS))
-        self.create_timer(0.2, self._check_overdue)
+        # checks for missing steps only once the bus has finished (a timer ticking through an episode made the
+        # executor build its wait set over every entity every 0.2 s: ~1.4 ms, a real-time step in one process)
+        self._overdue_timer = None
         self._scorer: episode_scorer.EpisodeScorer | None = None
         self._episode_id: str | None = None
         self._bus_status = None
@@ -73,6 +79,11 @@ class MetricsNode(bench_node_class()):
         self._episode = EpisodeParticipant(self, self._prepare, subscriptions=inputs[:3])
 
     def _prepare(self, announcement: topics.EpisodeAnnouncement) -> None:
+        # the weightings' settling times (a step response each, ~0.3 s of CPU the first time, then cached) are
+        # needed by the first live values: computed before step 0, not one chunk into the scored window, where
+        # (in one process, on the stepping thread) it stalled a real-time episode by 0.3-0.6 s
+        for name in SEAT_WEIGHTINGS:
+            settling_time_s(name)
         self._batch = announcement.batch
         self._scorer = episode_scorer.EpisodeScorer(announcement.conditions, announcement.gravity_mps2, batch=self._batch)
         self._step_ns = announcement.step_ns
@@ -162,6 +173,10 @@ class MetricsNode(bench_node_class()):
             return
         self._bus_status = message
         self._bus_finished_at = time.monotonic()
+        if self._overdue_timer is None:
+            self._overdue_timer = self.create_timer(OVERDUE_CHECK_S, self._check_overdue)
+        else:
+            self._overdue_timer.reset()
         if values.get("state") != "finished":
             self._publish(False, f"bus_dynamics: {message.message}", values)
             return
@@ -206,6 +221,8 @@ class MetricsNode(bench_node_class()):
         values = {**values, "episode_id": self._episode_id}
         self._result.publish(topics.status_message(topics.METRICS_NODE, message, values, ok=ok))
         self._published = True
+        if self._overdue_timer is not None:
+            self._overdue_timer.cancel()
         if not ok:
             self.get_logger().error(message)
 

@@ -176,6 +176,9 @@ class EhersUnitsNode(bench_node_class()):
         self._units = EhersUnits(parameters, shape=(batch, 4))
         self._state = self._units.initial_state()
         self._dt = announcement.conditions.step_s
+        if announcement.realtime:  # the kernels' first call loads them (~0.1-0.4 s): on a throwaway, before step 0
+            spare, zeros = EhersUnits(parameters, shape=(batch, 4)), np.zeros((batch, 4))
+            spare.step(spare.initial_state(), zeros, zeros, self._dt)
         self._step_ns = announcement.step_ns
         self._resistance_command = None
         self._next_step, self._faulted = 0, False

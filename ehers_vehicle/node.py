@@ -8,7 +8,10 @@ scheme. A missing answer ends the episode with an error naming the topic; nothin
 
 Real time (``mode: realtime``): step k starts at wall time t_start + k dt; the inputs stamped t_k are
 awaited until ``realtime_wait_fraction`` of the step has passed, then the latest ones received are used
-and the step is counted late. Start lateness (jitter) statistics go into the episode status.
+and the step is counted late. Start lateness (jitter) statistics go into the episode status. The bus model
+is run once on a throwaway model before step 0 (its kernels' first call loads them: ~0.4 s, which the
+schedule would otherwise have to catch up), and ``realtime_priority`` > 0 puts every thread of the process
+under SCHED_FIFO for the episode (ehers_interfaces.realtime_priority).
 
 Episodes: ``/bus_dynamics/start_episode`` (std_srvs/Trigger) answers the new id; the conditions come from
 this node's parameters at that moment. The bus announces them on ``/episode``, waits for the
@@ -30,7 +33,7 @@ import time
 
 import numpy as np
 
-from ehers_interfaces import batch_contract, wire
+from ehers_interfaces import batch_contract, realtime_priority, wire
 from ehers_interfaces.route import route_setpoint
 from ehers_vehicle.speed_command import route_command
 from ehers_vehicle.bus import bus_exchange
@@ -50,7 +53,7 @@ from ehers_interfaces.ros_node import (
     wait_for_every_publisher,
     wait_for_matches,
 )
-from ehers_common.validation import ParameterError
+from ehers_common.validation import ParameterError, check_integer
 from ehers_vehicle.bus import BusModel, status_name
 from ehers_vehicle.parameters import BusParameters
 from ehers_vehicle.tyre import TyreParameters
@@ -167,6 +170,9 @@ class BusDynamicsNode(bench_node_class()):
             "a route document (JSON, docs/routes.md) to drive instead of the constant speed; empty: none", "string"))
         self.declare_parameter("step_timeout_s", 5.0, float_descriptor("lockstep: longest wait for a step's inputs, s", 1e-3, 3600.0))
         self.declare_parameter("ready_timeout_s", 20.0, float_descriptor("longest wait for the nodes' episode acknowledgements and topic matching, s", 0.1, 3600.0))
+        self.declare_parameter("realtime_priority", 0, typed_descriptor(
+            f"realtime: SCHED_FIFO priority 1..{realtime_priority.MAX_PRIORITY} of the process's threads during "
+            "the episode (Linux, root or CAP_SYS_NICE); 0: normal scheduling", "integer"))
         self.declare_parameter("realtime_wait_fraction", 0.8, float_descriptor("realtime: share of a step spent waiting for its inputs", 0.0, 1.0))
         self.declare_parameter("ready_nodes", [topics.ROAD_NODE, topics.UNITS_NODE, topics.METRICS_NODE],
                                typed_descriptor("nodes that must acknowledge /episode before step 0", "string_array"))
@@ -177,7 +183,7 @@ class BusDynamicsNode(bench_node_class()):
                 self.declare_parameter(name, float(default), float_descriptor(f"BusParameters.{name} (SI)"))
 
     def _values(self) -> dict[str, object]:
-        names = (*CONDITION_PARAMETERS, "mode", "batch", "route")
+        names = (*CONDITION_PARAMETERS, "mode", "batch", "route", "realtime_priority")
         return {name: self.get_parameter(name).value for name in names}
 
     def _bus_values(self) -> dict[str, object]:
@@ -189,6 +195,7 @@ class BusDynamicsNode(bench_node_class()):
         if values["mode"] not in MODES:
             raise ParameterError(f"mode = {values['mode']!r} is not one of the allowed values {', '.join(MODES)}")
         batch_contract.check_batch(values["batch"])
+        check_integer("realtime_priority", values["realtime_priority"], 0, realtime_priority.MAX_PRIORITY)
         options = {name: values[name] for name in CONDITION_PARAMETERS}
         k = tuple(float(value) for value in options.pop("comfort_k"))
         if len(k) != 3:
@@ -284,7 +291,8 @@ class BusDynamicsNode(bench_node_class()):
         self._counter += 1
         episode_id = str(self._counter)
         self._pending = (episode_id, conditions, bus, self.get_parameter("mode").value == "realtime",
-                         int(self.get_parameter("batch").value), self.get_parameter("route").value)
+                         int(self.get_parameter("batch").value), self.get_parameter("route").value,
+                         int(self.get_parameter("realtime_priority").value))
         response.success, response.message = True, episode_id
         return response
 
@@ -303,13 +311,18 @@ class BusDynamicsNode(bench_node_class()):
             self._steps.spin_once(0.05)
             if self._pending is None:
                 continue
-            episode_id, conditions, bus, realtime, batch, route = self._pending
+            episode_id, conditions, bus, realtime, batch, route, priority = self._pending
             self._pending, self._running, self._abort = None, episode_id, False
             self.get_logger().info(f"episode {episode_id} started ({conditions_summary(conditions)})")
             started = time.perf_counter()
             stats: dict[str, object] = {}
             try:
-                stats = self._run_episode(episode_id, conditions, bus, realtime, batch, route)
+                with realtime_priority.fifo_priority(priority if realtime else 0) as applied:
+                    if applied.refusal:
+                        self.get_logger().warning(f"episode {episode_id}: {applied.refusal}; normal scheduling")
+                    stats = self._run_episode(episode_id, conditions, bus, realtime, batch, route)
+                if realtime:
+                    stats["realtime_priority"] = applied.priority
                 state, message, ok = "finished", "", True
             except EpisodeAborted:
                 state, message, ok = "aborted", f"episode {episode_id} aborted by {topics.RESET_SERVICE}", False
@@ -376,6 +389,9 @@ class BusDynamicsNode(bench_node_class()):
         self._forces.clear()
         self._failure, self._requested = None, -1  # the last episode's fault is not this one's
         model = BusModel(bus, batch=batch)
+        if realtime:  # the kernels' first call loads them (~0.4 s): on a throwaway model, before the schedule starts
+            spare, zeros = BusModel(bus, batch=batch), np.zeros((batch, 4))
+            bus_exchange(spare, spare.initial_state(start), zeros, zeros, zeros, np.zeros(batch), conditions.step_s)
         if batch != self._batch:
             self._batch_writers(batch)
         self._batch = batch

@@ -5,6 +5,8 @@ The late-step count depends on the machine and its load, so it is reported, not 
 the test output (pytest's terminal, whatever the capture mode) and to the junit properties
 (``record_property``); bench/graph_rate.py measures it against the code before. What is asserted is what
 real-time mode guarantees: every step taken, in order, the lateness figures consistent, the ride scored.
+The graph runs in four processes and with its nodes in one (the lighter: the rig's HIL configuration); both
+at normal scheduling (``realtime_priority`` 0: a test takes no real-time priority on a shared machine).
 """
 from __future__ import annotations
 
@@ -12,6 +14,8 @@ import math
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 from ehers_interfaces.conditions import EpisodeConditions
 from ehers_bringup.graph import Graph
@@ -30,10 +34,12 @@ def _report(request, text: str) -> None:
         reporter.write_line(text)
 
 
-def test_real_time_episode_at_1_khz_with_the_external_rig_reports_late_steps(tmp_path, request, record_property):
+@pytest.mark.parametrize("one_process", [False, True], ids=["four processes", "one process"])
+def test_real_time_episode_at_1_khz_with_the_external_rig_reports_late_steps(tmp_path, request, record_property,
+                                                                             one_process):
     # the metrics node waits for a rig that a loaded machine slows down (its answers queue up, none is lost):
     # a slow machine gives more late steps, never a failed episode
-    with Graph(without=["ehers_units"], log_dir=tmp_path / "logs",
+    with Graph(without=["ehers_units"], log_dir=tmp_path / "logs", one_process=one_process,
                parameters={"metrics": {"result_timeout_s": 3600.0}}) as graph:
         outside = [subprocess.Popen([sys.executable, str(ROOT / "examples" / f"{name}.py"), *arguments],
                                     env=graph.environment, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
@@ -47,6 +53,7 @@ def test_real_time_episode_at_1_khz_with_the_external_rig_reports_late_steps(tmp
                 end_process(process, timeout_s=10.0)
     steps = CONDITIONS.total_steps
     assert result["state"] == "finished" and result["realtime"] == "true" and result["steps"] == steps
+    assert result["realtime_priority"] == 0  # normal scheduling, as asked
     late = int(result["late_steps"])
     assert 0 <= late <= steps
     assert 0.0 <= result["jitter_p99_s"] <= result["jitter_max_s"]
@@ -55,6 +62,7 @@ def test_real_time_episode_at_1_khz_with_the_external_rig_reports_late_steps(tmp
                "jitter_p99_ms": result["jitter_p99_s"] * 1e3, "jitter_max_ms": result["jitter_max_s"] * 1e3}
     for name, value in figures.items():
         record_property(name, value)
-    _report(request, f"\nreal time 1 kHz, external rig + controller: {late} late steps of {steps} "
+    where = "one process" if one_process else "four processes"
+    _report(request, f"\nreal time 1 kHz, external rig + controller, graph in {where}: {late} late steps of {steps} "
                      f"({100 * late / steps:.2f} %), step-start jitter p99 {figures['jitter_p99_ms']:.3f} ms, "
                      f"max {figures['jitter_max_ms']:.3f} ms")

@@ -9,3 +9,4 @@ bus_dynamics:
     step_timeout_s: 5.0             # lockstep: longest wait for a step's road and damper force
     ready_timeout_s: 20.0           # longest wait for the nodes' /episode/ready and topic matching
     realtime_wait_fraction: 0.8     # realtime: share of a step spent waiting for its inputs
+    realtime_priority: 0            # realtime: SCHED_FIFO priority 1..99 of the process's threads (root or CAP_SYS_NICE); 0: normal
