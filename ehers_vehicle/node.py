@@ -70,6 +70,11 @@ CONDITION_PARAMETERS = {
     "comfort_k": ("double_array", "ISO 2631-1 axis factors kx, ky, kz", None, None),
 }
 MODES = ("lockstep", "realtime")
+#: Real time: the executor (the reset service, parameter services, latched topics) is visited between steps
+#: this often, s. A visit builds rclpy's wait set over every entity of the process's nodes: ~1 ms with the
+#: four nodes in one process, which at 1 kHz delays the next step's start; the step topics and the faults
+#: are on the lean path (StepLoop) and not affected.
+REALTIME_SERVICE_INTERVAL_S = 0.5
 
 
 class EpisodeFailure(RuntimeError):
@@ -407,6 +412,7 @@ class BusDynamicsNode(bench_node_class()):
         wait_fraction = self.get_parameter("realtime_wait_fraction").value
         steer = np.zeros(batch)
         late_steps, lateness = 0, np.zeros(total)
+        serve_every = max(1, round(REALTIME_SERVICE_INTERVAL_S / dt))
         road = rate = force = None
         started = time.monotonic()
         for k in range(total):
@@ -449,7 +455,8 @@ class BusDynamicsNode(bench_node_class()):
                 self._publish_outputs(time_ns, state, outputs)
             else:
                 self._publish_batch_outputs(time_ns, outputs, next_state.status)
-            self._steps.serve_if_due()  # the reset service, acknowledgements: between steps
+            if not realtime or k % serve_every == 0:
+                self._steps.serve_if_due()  # the reset service, acknowledgements: between steps
             if self._abort:
                 raise EpisodeAborted()
             state = next_state
