@@ -356,7 +356,7 @@ def step_breakdown() -> dict[str, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output", default="bench/results/graph_rate.json")
-    parser.add_argument("--before", default="4de8732", help="commit to compare with ('none': this tree alone)")
+    parser.add_argument("--before", default="3262c41", help="commit to compare with ('none': this tree alone)")
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--duration-s", type=float, default=20.0)
     parser.add_argument("--with-engine", action="store_true")
