@@ -10,7 +10,9 @@ ROS_DOMAIN_ID:
 The lockstep contract: for every ``/bus_dynamics/stroke`` (sensor_msgs/JointState, names LF LR RF RR,
 position = stroke m, velocity = stroke rate m/s) answer, with the SAME header.stamp,
 ``/ehers_units/damper_force`` (effort = force N, + pushes the body up) and ``/ehers_units/generator``
-(position = current A, velocity = voltage V, effort = load resistance ohm). RELIABLE QoS, depth 1000.
+(position = current A, velocity = voltage V, effort = load resistance ohm). RELIABLE QoS, keep last 30000
+(the graph's own depth, 30 s at 1 kHz: a rig that falls behind a real-time bus answers late, but every
+stroke; with 1000 it lost strokes after 1 s behind and the episode ended with steps missing).
 One message per step and topic, every value finite and within the documented bounds (``INPUT_BOUNDS`` in
 ehers_interfaces/topics.py, e.g. |force| <= 1 MN, resistance in [1 mohm, 1 Mohm]): otherwise the episode ends
 with an ERROR result naming the topic, field, corner, value and step.
@@ -42,7 +44,7 @@ from std_msgs.msg import Float64MultiArray
 
 from joint_state_cdr import joint_state_bytes, read_float64_array, read_joint_state
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=30000, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
 #: The load a command may set, ohm (the generator's documented bounds: 1 mohm .. 1 Mohm).
 MIN_LOAD_OHM, MAX_LOAD_OHM = 1e-3, 1e6
