@@ -182,8 +182,8 @@ assert pi == PIO2_HI * 2 and _ATAN[0] == -1.0 / 3.0 and _EXP[0] == 0.5
 
 # ----------------------------------------------------------------------------------------------- atan
 @njit(cache=True, forceinline=True)
-def atan(x):
-    """Arc tangent (rad) of a float64, branch-free (module docstring: method and accuracy)."""
+def _atan_reduce(x):
+    """atan's reduction of x: (t, t_lo, base_hi, base_lo, z = t^2) with atan|x| = base + atan(t + t_lo)."""
     a = abs(x)
     big = a > TAN_3PI_8
     mid = a > TAN_PI_8
@@ -201,7 +201,23 @@ def atan(x):
     t_lo = t_lo if middle else 0.0
     base_hi = PIO2_HI if big else (PIO4_HI if mid else 0.0)
     base_lo = PIO2_LO if big else (PIO4_LO if mid else 0.0)
-    z = t * t
+    return t, t_lo, base_hi, base_lo, t * t
+
+
+@njit(cache=True, forceinline=True)
+def _atan_finish(x, reduced, p):
+    """atan x from its reduction and P(z) (:func:`atan`)."""
+    t, t_lo, base_hi, base_lo, z = reduced
+    # atan(t + t_lo) = atan(t) + t_lo / (1 + z) + O(t_lo^2); 1 / (1 + z) ~ 1 - z (the correction is < 1 ulp)
+    result = base_hi + (t + fma(t * z, p, base_lo + fma(-t_lo, z, t_lo)))
+    return copysign(result, x)
+
+
+@njit(cache=True, forceinline=True)
+def atan(x):
+    """Arc tangent (rad) of a float64, branch-free (module docstring: method and accuracy)."""
+    reduced = _atan_reduce(x)
+    z = reduced[4]
     p = fma(z, A10, A9)
     p = fma(z, p, A8)
     p = fma(z, p, A7)
@@ -212,9 +228,34 @@ def atan(x):
     p = fma(z, p, A2)
     p = fma(z, p, A1)
     p = fma(z, p, A0)
-    # atan(t + t_lo) = atan(t) + t_lo / (1 + z) + O(t_lo^2); 1 / (1 + z) ~ 1 - z (the correction is < 1 ulp)
-    result = base_hi + (t + fma(t * z, p, base_lo + fma(-t_lo, z, t_lo)))
-    return copysign(result, x)
+    return _atan_finish(x, reduced, p)
+
+
+@njit(cache=True, forceinline=True)
+def _fma4(z, p, c):
+    """fma(z_i, p_i, c) of two 4-tuples and a constant, element by element."""
+    return fma(z[0], p[0], c), fma(z[1], p[1], c), fma(z[2], p[2], c), fma(z[3], p[3], c)
+
+
+@njit(cache=True, forceinline=True)
+def atan4(x):
+    """:func:`atan` of the four values of a 4-tuple, their polynomials evaluated side by side (four
+    independent dependency chains in one instruction stream: the processor overlaps them; the same
+    operations as four calls of :func:`atan`, so the same numbers to the bit)."""
+    r0, r1, r2, r3 = _atan_reduce(x[0]), _atan_reduce(x[1]), _atan_reduce(x[2]), _atan_reduce(x[3])
+    z = (r0[4], r1[4], r2[4], r3[4])
+    p = (fma(z[0], A10, A9), fma(z[1], A10, A9), fma(z[2], A10, A9), fma(z[3], A10, A9))
+    p = _fma4(z, p, A8)
+    p = _fma4(z, p, A7)
+    p = _fma4(z, p, A6)
+    p = _fma4(z, p, A5)
+    p = _fma4(z, p, A4)
+    p = _fma4(z, p, A3)
+    p = _fma4(z, p, A2)
+    p = _fma4(z, p, A1)
+    p = _fma4(z, p, A0)
+    return (_atan_finish(x[0], r0, p[0]), _atan_finish(x[1], r1, p[1]), _atan_finish(x[2], r2, p[2]),
+            _atan_finish(x[3], r3, p[3]))
 
 
 # -------------------------------------------------------------------------------------------- sin cos
@@ -239,23 +280,32 @@ def _cos_poly(z):
     p = fma(z, p, C2)
     p = fma(z, p, C1)
     p = fma(z, p, C0)
-    half = 0.5 * z
-    w = 1.0 - half
-    return w + (((1.0 - w) - half) + (z * z) * p)  # 1 - z/2 with its rounding error carried
+    return _cos_tail(z, p)
 
 
 @njit(cache=True, forceinline=True)
-def sincos(x):
-    """(sin x, cos x) of a float64, branch-free, one shared reduction (module docstring)."""
-    valid = abs(x) <= SINCOS_LIMIT  # False for inf and NaN too
-    xr = x if valid else 0.0
+def _cos_tail(z, p):
+    """cos r = 1 - z/2 + z^2 P(z), 1 - z/2 with its rounding error carried."""
+    half = 0.5 * z
+    w = 1.0 - half
+    return w + (((1.0 - w) - half) + (z * z) * p)
+
+
+@njit(cache=True, forceinline=True)
+def _sincos_reduce(x):
+    """sincos' reduction: (r, z = r^2, k) with x = k pi/2 + r, |r| <= pi/4 (x outside the limit taken as 0)."""
+    xr = x if abs(x) <= SINCOS_LIMIT else 0.0  # (inf and NaN too)
     k = (xr * TWO_OVER_PI + ROUND) - ROUND
     r = fma(-k, PIO2_1, xr)
     r = fma(-k, PIO2_2, r)
     r = fma(-k, PIO2_3, r)
-    z = r * r
-    s = _sin_poly(r, z)
-    c = _cos_poly(z)
+    return r, r * r, k
+
+
+@njit(cache=True, forceinline=True)
+def _sincos_finish(x, k, s, c):
+    """(sin x, cos x) from sin r, cos r and the quadrant k (:func:`sincos`)."""
+    valid = abs(x) <= SINCOS_LIMIT  # False for inf and NaN too
     half = np.floor(0.5 * k)
     odd = (k - 2.0 * half) != 0.0  # k mod 2
     upper = (half - 2.0 * np.floor(0.5 * half)) != 0.0  # (k div 2) mod 2
@@ -265,6 +315,54 @@ def sincos(x):
     cosine = -cosine if upper != odd else cosine  # quadrants 1, 2: cos negative
     sine = x if x == 0.0 else sine  # sin(-0) = -0
     return (sine if valid else NAN), (cosine if valid else NAN)
+
+
+@njit(cache=True, forceinline=True)
+def sincos(x):
+    """(sin x, cos x) of a float64, branch-free, one shared reduction (module docstring)."""
+    r, z, k = _sincos_reduce(x)
+    return _sincos_finish(x, k, _sin_poly(r, z), _cos_poly(z))
+
+
+@njit(cache=True, forceinline=True)
+def _sin_poly4(r, z):
+    """:func:`_sin_poly` of four arguments side by side (the same operations)."""
+    p = (fma(z[0], S7, S6), fma(z[1], S7, S6), fma(z[2], S7, S6), fma(z[3], S7, S6))
+    p = _fma4(z, p, S5)
+    p = _fma4(z, p, S4)
+    p = _fma4(z, p, S3)
+    p = _fma4(z, p, S2)
+    p = _fma4(z, p, S1)
+    p = _fma4(z, p, S0)
+    return (fma(r[0] * z[0], p[0], r[0]), fma(r[1] * z[1], p[1], r[1]), fma(r[2] * z[2], p[2], r[2]),
+            fma(r[3] * z[3], p[3], r[3]))
+
+
+@njit(cache=True, forceinline=True)
+def _cos_poly4(z):
+    """:func:`_cos_poly` of four arguments side by side (the same operations)."""
+    p = (fma(z[0], C7, C6), fma(z[1], C7, C6), fma(z[2], C7, C6), fma(z[3], C7, C6))
+    p = _fma4(z, p, C5)
+    p = _fma4(z, p, C4)
+    p = _fma4(z, p, C3)
+    p = _fma4(z, p, C2)
+    p = _fma4(z, p, C1)
+    p = _fma4(z, p, C0)
+    return (_cos_tail(z[0], p[0]), _cos_tail(z[1], p[1]), _cos_tail(z[2], p[2]), _cos_tail(z[3], p[3]))
+
+
+@njit(cache=True, forceinline=True)
+def sincos4(x):
+    """:func:`sincos` of the four values of a 4-tuple side by side: ((sines), (cosines)), the same numbers
+    to the bit (:func:`atan4`: four chains overlapped)."""
+    r0, r1, r2, r3 = _sincos_reduce(x[0]), _sincos_reduce(x[1]), _sincos_reduce(x[2]), _sincos_reduce(x[3])
+    r, z = (r0[0], r1[0], r2[0], r3[0]), (r0[1], r1[1], r2[1], r3[1])
+    s, c = _sin_poly4(r, z), _cos_poly4(z)
+    f0 = _sincos_finish(x[0], r0[2], s[0], c[0])
+    f1 = _sincos_finish(x[1], r1[2], s[1], c[1])
+    f2 = _sincos_finish(x[2], r2[2], s[2], c[2])
+    f3 = _sincos_finish(x[3], r3[2], s[3], c[3])
+    return (f0[0], f1[0], f2[0], f3[0]), (f0[1], f1[1], f2[1], f3[1])
 
 
 @njit(cache=True, forceinline=True)

@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
-from ehers_vehicle.elementary import atan, cos, exp, sin, sincos
+from ehers_vehicle.elementary import atan, atan4, exp, sincos, sincos4
 from ehers_vehicle.mass_solve import cholesky_solve, mass_lower
 
 # --- rows of ``corner`` (each (4,), CORNERS order)
@@ -111,9 +111,14 @@ def longitudinal_slip_stiffness(load, tyres, t):
 
 
 @njit(cache=True, forceinline=True)
-def _curve(b_times_slip, shape, curvature):
-    """``C atan(B x - E (B x - atan(B x)))`` (Pacejka 2006, eq. 4.E4)."""
-    return shape * atan(b_times_slip - curvature * (b_times_slip - atan(b_times_slip)))
+def _curves(b_times_slip, shape, curvature):
+    """``C atan(B x - E (B x - atan(B x)))`` (Pacejka 2006, eq. 4.E4) of four curves side by side (4-tuples:
+    :func:`ehers_vehicle.elementary.atan4`, the numbers of four separate evaluations)."""
+    b, c = b_times_slip, curvature
+    inner = atan4(b)
+    outer = atan4((b[0] - c[0] * (b[0] - inner[0]), b[1] - c[1] * (b[1] - inner[1]),
+                   b[2] - c[2] * (b[2] - inner[2]), b[3] - c[3] * (b[3] - inner[3])))
+    return shape[0] * outer[0], shape[1] * outer[1], shape[2] * outer[2], shape[3] * outer[3]
 
 
 @njit(cache=True, forceinline=True)
@@ -132,29 +137,35 @@ def _lateral_stiffness(fz, t):
 
 @njit(cache=True, forceinline=True)
 def _pure_lateral(fz, dfz, slip_angle, t):
-    """Pure-slip Fy0(alpha) of one tyre (Pacejka 2006, eqs. 4.E19-4.E30, shifts zero)."""
+    """Pure-slip Fy0(alpha) = D_y sin(curve) of one tyre (Pacejka 2006, eqs. 4.E19-4.E30, shifts zero): its
+    (D_y, B_y alpha, E_y); :func:`_combined_forces` evaluates the curve."""
     peak_y = t[MU0_Y] + t[MU1_Y] * dfz
     peak_y = (peak_y if peak_y > 0.0 else 0.0) * fz
     curvature_y = _minimum_one(t[E0_Y] + (t[E1_Y] + 0.0 * dfz) * dfz)
     b_y = _lateral_stiffness(fz, t) / (t[SHAPE_Y] * (peak_y if peak_y > 1e-9 else 1e-9)) * slip_angle
-    return peak_y * sin(_curve(b_y, t[SHAPE_Y], curvature_y))
+    return peak_y, b_y, curvature_y
 
 
 @njit(cache=True, forceinline=True)
 def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
     """(Fx, Fy) of a corner under combined slip from one tyre's load ``fz``, dFz and longitudinal slip
     stiffness K_xk (:func:`magic_formula`). At slip_ratio = 0 the law gives Fx = 0 (sin 0) and G_yk = 1
-    (cos 0) exactly; that case (a corner without longitudinal force) takes those values by a select."""
-    pure_y = _pure_lateral(fz, dfz, slip_angle, t)
+    (cos 0) exactly; that case (a corner without longitudinal force) takes those values by a select.
+    The four curves (Fy0, Fx0, G_xa, G_yk) are evaluated side by side (:func:`_curves`)."""
+    peak_y, b_y, curvature_y = _pure_lateral(fz, dfz, slip_angle, t)
     peak_x = t[MU0_X] + t[MU1_X] * dfz
     peak_x = (peak_x if peak_x > 0.0 else 0.0) * fz
     curvature_x = _minimum_one(t[E0_X] + (t[E1_X] + t[E2_X] * dfz) * dfz)
     b_x = stiffness_x / (t[SHAPE_X] * (peak_x if peak_x > 1e-9 else 1e-9)) * slip_ratio
-    pure_x = peak_x * sin(_curve(b_x, t[SHAPE_X], curvature_x))
     combined_x = t[RB1_X] / np.sqrt(1.0 + (t[RB2_X] * slip_ratio) ** 2)  # B cos(atan(r2 slip))
     combined_y = t[RB1_Y] / np.sqrt(1.0 + (t[RB2_Y] * slip_angle) ** 2)
-    weight_x = cos(_curve(combined_x * slip_angle, t[RC_X], _minimum_one(t[RE0_X] + t[RE1_X] * dfz)))
-    weight_y = cos(_curve(combined_y * slip_ratio, t[RC_Y], _minimum_one(t[RE0_Y] + t[RE1_Y] * dfz)))
+    angles = _curves((b_y, b_x, combined_x * slip_angle, combined_y * slip_ratio),
+                     (t[SHAPE_Y], t[SHAPE_X], t[RC_X], t[RC_Y]),
+                     (curvature_y, curvature_x, _minimum_one(t[RE0_X] + t[RE1_X] * dfz),
+                      _minimum_one(t[RE0_Y] + t[RE1_Y] * dfz)))
+    sines, cosines = sincos4(angles)
+    pure_y, pure_x = peak_y * sines[0], peak_x * sines[1]
+    weight_x, weight_y = cosines[2], cosines[3]
     weight_x = weight_x if weight_x > 0.0 else 0.0
     weight_y = weight_y if weight_y > 0.0 else 0.0
     pure = slip_ratio == 0.0
@@ -533,7 +544,7 @@ def _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outp
     tests/test_vehicle_kernels_simd.py). The ONE copy of :func:`derivative_of` that :func:`advance` compiles
     (the stages run one after another over the batch, not inlined four times in one loop: a quarter of the
     code for LLVM, whose compile time grew faster than the function's size)."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         x = _load21(x_in, b)
         f = (force[0][b], force[1][b], force[2][b], force[3][b])
         r = (rate[0][b], rate[1][b], rate[2][b], rate[3][b])
@@ -548,7 +559,7 @@ def _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outp
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _road_lanes(lo, hi, road, rate, offset, h, start, mid, end):
     """The road of a substep [t + offset, t + offset + h] (linear in time): at its start, middle and end."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         for j in range(4):
             value = road[j][b] + rate[j][b] * offset
             start[j][b] = value
@@ -559,7 +570,7 @@ def _road_lanes(lo, hi, road, rate, offset, h, start, mid, end):
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _first_combine(lo, hi, x_in, k, total, c, stage):
     """After RK4's k1: the sum starts at k1, the next stage's state is x + c k1."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         k_b = _load21(k, b)
         _store21(total, b, k_b)
         _store21(stage, b, _axpy21(_load21(x_in, b), c, k_b))
@@ -568,7 +579,7 @@ def _first_combine(lo, hi, x_in, k, total, c, stage):
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _middle_combine(lo, hi, x_in, k, total, c, stage):
     """After k2 or k3: sum + 2 k (the order of k1 + 2 k2 + 2 k3 + k4), the next stage's state x + c k."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         k_b = _load21(k, b)
         _store21(total, b, _axpy21(_load21(total, b), 2.0, k_b))
         _store21(stage, b, _axpy21(_load21(x_in, b), c, k_b))
@@ -577,7 +588,7 @@ def _middle_combine(lo, hi, x_in, k, total, c, stage):
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _last_combine(lo, hi, x_in, k, total, h, x_out):
     """After k4: x + h / 6 (k1 + 2 k2 + 2 k3 + k4)."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         _store21(x_out, b, _axpy21(_load21(x_in, b), h / 6.0, _add21(_load21(total, b), _load21(k, b))))
 
 
