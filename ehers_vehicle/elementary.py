@@ -258,6 +258,46 @@ def atan4(x):
             _atan_finish(x[3], r3, p[3]))
 
 
+@njit(cache=True, forceinline=True)
+def _atan_reduce4(x):
+    return _atan_reduce(x[0]), _atan_reduce(x[1]), _atan_reduce(x[2]), _atan_reduce(x[3])
+
+
+@njit(cache=True, forceinline=True)
+def _atan_finish4(x, r, p):
+    return (_atan_finish(x[0], r[0], p[0]), _atan_finish(x[1], r[1], p[1]), _atan_finish(x[2], r[2], p[2]),
+            _atan_finish(x[3], r[3], p[3]))
+
+
+@njit(cache=True, forceinline=True)
+def _z4(r):
+    return r[0][4], r[1][4], r[2][4], r[3][4]
+
+
+@njit(cache=True, forceinline=True)
+def _start4(z, c1, c0):
+    return fma(z[0], c1, c0), fma(z[1], c1, c0), fma(z[2], c1, c0), fma(z[3], c1, c0)
+
+
+@njit(cache=True, forceinline=True)
+def atan16(a, b, c, d):
+    """:func:`atan4` of four 4-tuples at once, the sixteen polynomials step by step side by side (the same
+    numbers as sixteen :func:`atan` calls)."""
+    ra, rb, rc, rd = _atan_reduce4(a), _atan_reduce4(b), _atan_reduce4(c), _atan_reduce4(d)
+    za, zb, zc, zd = _z4(ra), _z4(rb), _z4(rc), _z4(rd)
+    pa, pb, pc, pd = _start4(za, A10, A9), _start4(zb, A10, A9), _start4(zc, A10, A9), _start4(zd, A10, A9)
+    pa, pb, pc, pd = _fma4(za, pa, A8), _fma4(zb, pb, A8), _fma4(zc, pc, A8), _fma4(zd, pd, A8)
+    pa, pb, pc, pd = _fma4(za, pa, A7), _fma4(zb, pb, A7), _fma4(zc, pc, A7), _fma4(zd, pd, A7)
+    pa, pb, pc, pd = _fma4(za, pa, A6), _fma4(zb, pb, A6), _fma4(zc, pc, A6), _fma4(zd, pd, A6)
+    pa, pb, pc, pd = _fma4(za, pa, A5), _fma4(zb, pb, A5), _fma4(zc, pc, A5), _fma4(zd, pd, A5)
+    pa, pb, pc, pd = _fma4(za, pa, A4), _fma4(zb, pb, A4), _fma4(zc, pc, A4), _fma4(zd, pd, A4)
+    pa, pb, pc, pd = _fma4(za, pa, A3), _fma4(zb, pb, A3), _fma4(zc, pc, A3), _fma4(zd, pd, A3)
+    pa, pb, pc, pd = _fma4(za, pa, A2), _fma4(zb, pb, A2), _fma4(zc, pc, A2), _fma4(zd, pd, A2)
+    pa, pb, pc, pd = _fma4(za, pa, A1), _fma4(zb, pb, A1), _fma4(zc, pc, A1), _fma4(zd, pd, A1)
+    pa, pb, pc, pd = _fma4(za, pa, A0), _fma4(zb, pb, A0), _fma4(zc, pc, A0), _fma4(zd, pd, A0)
+    return _atan_finish4(a, ra, pa), _atan_finish4(b, rb, pb), _atan_finish4(c, rc, pc), _atan_finish4(d, rd, pd)
+
+
 # -------------------------------------------------------------------------------------------- sin cos
 @njit(cache=True, forceinline=True)
 def _sin_poly(r, z):
@@ -366,6 +406,61 @@ def sincos4(x):
 
 
 @njit(cache=True, forceinline=True)
+def _sincos4_of(x, r, z, reduced, s, c):
+    f0 = _sincos_finish(x[0], reduced[0][2], s[0], c[0])
+    f1 = _sincos_finish(x[1], reduced[1][2], s[1], c[1])
+    f2 = _sincos_finish(x[2], reduced[2][2], s[2], c[2])
+    f3 = _sincos_finish(x[3], reduced[3][2], s[3], c[3])
+    return (f0[0], f1[0], f2[0], f3[0]), (f0[1], f1[1], f2[1], f3[1])
+
+
+@njit(cache=True, forceinline=True)
+def _sincos_reduce4(x):
+    reduced = _sincos_reduce(x[0]), _sincos_reduce(x[1]), _sincos_reduce(x[2]), _sincos_reduce(x[3])
+    r = (reduced[0][0], reduced[1][0], reduced[2][0], reduced[3][0])
+    z = (reduced[0][1], reduced[1][1], reduced[2][1], reduced[3][1])
+    return r, z, reduced
+
+
+@njit(cache=True, forceinline=True)
+def sincos16(a, b, c, d):
+    """:func:`sincos4` of four 4-tuples at once (the same numbers): ((sines, cosines) of a, of b, ...)."""
+    ra, za, qa = _sincos_reduce4(a)
+    rb, zb, qb = _sincos_reduce4(b)
+    rc, zc, qc = _sincos_reduce4(c)
+    rd, zd, qd = _sincos_reduce4(d)
+    sa, sb, sc, sd = _start4(za, S7, S6), _start4(zb, S7, S6), _start4(zc, S7, S6), _start4(zd, S7, S6)
+    ca, cb, cc, cd = _start4(za, C7, C6), _start4(zb, C7, C6), _start4(zc, C7, C6), _start4(zd, C7, C6)
+    sa, sb, sc, sd = _fma4(za, sa, S5), _fma4(zb, sb, S5), _fma4(zc, sc, S5), _fma4(zd, sd, S5)
+    ca, cb, cc, cd = _fma4(za, ca, C5), _fma4(zb, cb, C5), _fma4(zc, cc, C5), _fma4(zd, cd, C5)
+    sa, sb, sc, sd = _fma4(za, sa, S4), _fma4(zb, sb, S4), _fma4(zc, sc, S4), _fma4(zd, sd, S4)
+    ca, cb, cc, cd = _fma4(za, ca, C4), _fma4(zb, cb, C4), _fma4(zc, cc, C4), _fma4(zd, cd, C4)
+    sa, sb, sc, sd = _fma4(za, sa, S3), _fma4(zb, sb, S3), _fma4(zc, sc, S3), _fma4(zd, sd, S3)
+    ca, cb, cc, cd = _fma4(za, ca, C3), _fma4(zb, cb, C3), _fma4(zc, cc, C3), _fma4(zd, cd, C3)
+    sa, sb, sc, sd = _fma4(za, sa, S2), _fma4(zb, sb, S2), _fma4(zc, sc, S2), _fma4(zd, sd, S2)
+    ca, cb, cc, cd = _fma4(za, ca, C2), _fma4(zb, cb, C2), _fma4(zc, cc, C2), _fma4(zd, cd, C2)
+    sa, sb, sc, sd = _fma4(za, sa, S1), _fma4(zb, sb, S1), _fma4(zc, sc, S1), _fma4(zd, sd, S1)
+    ca, cb, cc, cd = _fma4(za, ca, C1), _fma4(zb, cb, C1), _fma4(zc, cc, C1), _fma4(zd, cd, C1)
+    sa, sb, sc, sd = _fma4(za, sa, S0), _fma4(zb, sb, S0), _fma4(zc, sc, S0), _fma4(zd, sd, S0)
+    ca, cb, cc, cd = _fma4(za, ca, C0), _fma4(zb, cb, C0), _fma4(zc, cc, C0), _fma4(zd, cd, C0)
+    return (_sincos4_of(a, ra, za, qa, _sin_tail4(ra, za, sa), _cos_tail4(za, ca)),
+            _sincos4_of(b, rb, zb, qb, _sin_tail4(rb, zb, sb), _cos_tail4(zb, cb)),
+            _sincos4_of(c, rc, zc, qc, _sin_tail4(rc, zc, sc), _cos_tail4(zc, cc)),
+            _sincos4_of(d, rd, zd, qd, _sin_tail4(rd, zd, sd), _cos_tail4(zd, cd)))
+
+
+@njit(cache=True, forceinline=True)
+def _sin_tail4(r, z, p):
+    return (fma(r[0] * z[0], p[0], r[0]), fma(r[1] * z[1], p[1], r[1]), fma(r[2] * z[2], p[2], r[2]),
+            fma(r[3] * z[3], p[3], r[3]))
+
+
+@njit(cache=True, forceinline=True)
+def _cos_tail4(z, p):
+    return _cos_tail(z[0], p[0]), _cos_tail(z[1], p[1]), _cos_tail(z[2], p[2]), _cos_tail(z[3], p[3])
+
+
+@njit(cache=True, forceinline=True)
 def sin(x):
     """sin x (rad) of a float64 (:func:`sincos`)."""
     return sincos(x)[0]
@@ -379,14 +474,33 @@ def cos(x):
 
 # ------------------------------------------------------------------------------------------------ exp
 @njit(cache=True, forceinline=True)
-def exp(x):
-    """e^x of a float64, branch-free (module docstring)."""
+def _exp_reduce(x):
+    """exp's reduction: (shifted, r) with x = n ln2 + r, n in the low bits of ``shifted``."""
     xc = EXP_CLAMP_LOW if x < EXP_CLAMP_LOW else (EXP_CLAMP_HIGH if x > EXP_CLAMP_HIGH else x)
     xc = xc if x == x else 0.0  # NaN: compute anything finite, return NaN below
     shifted = xc * LOG2_E + ROUND
     n = shifted - ROUND
     r = fma(-n, LN2_HI, xc)
     r = fma(-n, LN2_LO, r)
+    return shifted, r
+
+
+@njit(cache=True, forceinline=True)
+def _exp_finish(x, shifted, r, p):
+    """e^x from the reduction and the polynomial P(r) (:func:`exp`)."""
+    e = 1.0 + fma(r * r, p, r)
+    # 2^n = 2^m1 2^m2 with m1 = n >> 1, m2 = n - m1, both exact normal powers of two for n in [-1077, 1025]
+    integer = float_bits(shifted) - float_bits(ROUND)  # n as an int64 (the low bits of the shifted sum)
+    m1 = integer >> 1
+    m2 = integer - m1
+    result = (e * bits_float((m1 + 1023) << 52)) * bits_float((m2 + 1023) << 52)
+    return result if x == x else x
+
+
+@njit(cache=True, forceinline=True)
+def exp(x):
+    """e^x of a float64, branch-free (module docstring)."""
+    shifted, r = _exp_reduce(x)
     p = fma(r, E11, E10)
     p = fma(r, p, E9)
     p = fma(r, p, E8)
@@ -398,10 +512,24 @@ def exp(x):
     p = fma(r, p, E2)
     p = fma(r, p, E1)
     p = fma(r, p, E0)
-    e = 1.0 + fma(r * r, p, r)
-    # 2^n = 2^m1 2^m2 with m1 = n >> 1, m2 = n - m1, both exact normal powers of two for n in [-1077, 1025]
-    integer = float_bits(shifted) - float_bits(ROUND)  # n as an int64 (the low bits of the shifted sum)
-    m1 = integer >> 1
-    m2 = integer - m1
-    result = (e * bits_float((m1 + 1023) << 52)) * bits_float((m2 + 1023) << 52)
-    return result if x == x else x
+    return _exp_finish(x, shifted, r, p)
+
+
+@njit(cache=True, forceinline=True)
+def exp4(x):
+    """:func:`exp` of the four values of a 4-tuple, the polynomials side by side (the same numbers)."""
+    q0, q1, q2, q3 = _exp_reduce(x[0]), _exp_reduce(x[1]), _exp_reduce(x[2]), _exp_reduce(x[3])
+    r = (q0[1], q1[1], q2[1], q3[1])
+    p = _start4(r, E11, E10)
+    p = _fma4(r, p, E9)
+    p = _fma4(r, p, E8)
+    p = _fma4(r, p, E7)
+    p = _fma4(r, p, E6)
+    p = _fma4(r, p, E5)
+    p = _fma4(r, p, E4)
+    p = _fma4(r, p, E3)
+    p = _fma4(r, p, E2)
+    p = _fma4(r, p, E1)
+    p = _fma4(r, p, E0)
+    return (_exp_finish(x[0], q0[0], r[0], p[0]), _exp_finish(x[1], q1[0], r[1], p[1]),
+            _exp_finish(x[2], q2[0], r[2], p[2]), _exp_finish(x[3], q3[0], r[3], p[3]))

@@ -39,7 +39,7 @@ import numpy as np
 from numba import njit
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
-from ehers_vehicle.elementary import atan, atan4, exp, sincos, sincos4
+from ehers_vehicle.elementary import atan4, atan16, exp, exp4, sincos, sincos4, sincos16
 from ehers_vehicle.mass_solve import cholesky_solve, mass_lower
 
 # --- rows of ``corner`` (each (4,), CORNERS order)
@@ -114,10 +114,22 @@ def longitudinal_slip_stiffness(load, tyres, t):
 def _curves(b_times_slip, shape, curvature):
     """``C atan(B x - E (B x - atan(B x)))`` (Pacejka 2006, eq. 4.E4) of four curves side by side (4-tuples:
     :func:`ehers_vehicle.elementary.atan4`, the numbers of four separate evaluations)."""
-    b, c = b_times_slip, curvature
-    inner = atan4(b)
-    outer = atan4((b[0] - c[0] * (b[0] - inner[0]), b[1] - c[1] * (b[1] - inner[1]),
-                   b[2] - c[2] * (b[2] - inner[2]), b[3] - c[3] * (b[3] - inner[3])))
+    curves = (b_times_slip, shape, curvature)
+    return _curve_angle(curves, atan4(_curve_outer(curves, atan4(b_times_slip))))
+
+
+@njit(cache=True, forceinline=True)
+def _curve_outer(curves, inner):
+    """B x - E (B x - atan(B x)) of four curves ((B x, C, E) first in ``curves``) from atan(B x)."""
+    b, c = curves[0], curves[2]
+    return (b[0] - c[0] * (b[0] - inner[0]), b[1] - c[1] * (b[1] - inner[1]), b[2] - c[2] * (b[2] - inner[2]),
+            b[3] - c[3] * (b[3] - inner[3]))
+
+
+@njit(cache=True, forceinline=True)
+def _curve_angle(curves, outer):
+    """C atan(...) of four curves from the outer atan."""
+    shape = curves[1]
     return shape[0] * outer[0], shape[1] * outer[1], shape[2] * outer[2], shape[3] * outer[3]
 
 
@@ -147,11 +159,10 @@ def _pure_lateral(fz, dfz, slip_angle, t):
 
 
 @njit(cache=True, forceinline=True)
-def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
-    """(Fx, Fy) of a corner under combined slip from one tyre's load ``fz``, dFz and longitudinal slip
-    stiffness K_xk (:func:`magic_formula`). At slip_ratio = 0 the law gives Fx = 0 (sin 0) and G_yk = 1
-    (cos 0) exactly; that case (a corner without longitudinal force) takes those values by a select.
-    The four curves (Fy0, Fx0, G_xa, G_yk) are evaluated side by side (:func:`_curves`)."""
+def _curve_inputs(fz, dfz, stiffness_x, slip_angle, slip_ratio, t):
+    """The four curves of a corner under combined slip (Fy0, Fx0, G_xa, G_yk: Pacejka 2006 eqs. 4.E9-4.E30,
+    4.E50-4.E67) as (B x, C, E) 4-tuples for :func:`_curves`, and the peaks D_y, D_x, from one tyre's load
+    ``fz``, dFz and longitudinal slip stiffness K_xk."""
     peak_y, b_y, curvature_y = _pure_lateral(fz, dfz, slip_angle, t)
     peak_x = t[MU0_X] + t[MU1_X] * dfz
     peak_x = (peak_x if peak_x > 0.0 else 0.0) * fz
@@ -159,11 +170,19 @@ def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
     b_x = stiffness_x / (t[SHAPE_X] * (peak_x if peak_x > 1e-9 else 1e-9)) * slip_ratio
     combined_x = t[RB1_X] / np.sqrt(1.0 + (t[RB2_X] * slip_ratio) ** 2)  # B cos(atan(r2 slip))
     combined_y = t[RB1_Y] / np.sqrt(1.0 + (t[RB2_Y] * slip_angle) ** 2)
-    angles = _curves((b_y, b_x, combined_x * slip_angle, combined_y * slip_ratio),
-                     (t[SHAPE_Y], t[SHAPE_X], t[RC_X], t[RC_Y]),
-                     (curvature_y, curvature_x, _minimum_one(t[RE0_X] + t[RE1_X] * dfz),
-                      _minimum_one(t[RE0_Y] + t[RE1_Y] * dfz)))
-    sines, cosines = sincos4(angles)
+    return ((b_y, b_x, combined_x * slip_angle, combined_y * slip_ratio),
+            (t[SHAPE_Y], t[SHAPE_X], t[RC_X], t[RC_Y]),
+            (curvature_y, curvature_x, _minimum_one(t[RE0_X] + t[RE1_X] * dfz),
+             _minimum_one(t[RE0_Y] + t[RE1_Y] * dfz)),
+            peak_y, peak_x)
+
+
+@njit(cache=True, forceinline=True)
+def _forces_of_curves(sines, cosines, peak_y, peak_x, slip_ratio, tyres):
+    """(Fx, Fy) of a corner from the sines and cosines of its four curve angles (:func:`_curve_inputs`'
+    order): Fy0 = D_y sin, Fx0 = D_x sin, G_xa and G_yk = cos, at least 0. At slip_ratio = 0 the law gives
+    Fx = 0 (sin 0) and G_yk = 1 (cos 0) exactly; that case (a corner without longitudinal force) takes those
+    values by a select."""
     pure_y, pure_x = peak_y * sines[0], peak_x * sines[1]
     weight_x, weight_y = cosines[2], cosines[3]
     weight_x = weight_x if weight_x > 0.0 else 0.0
@@ -174,9 +193,24 @@ def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
 
 
 @njit(cache=True, forceinline=True)
+def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
+    """(Fx, Fy) of a corner under combined slip from one tyre's load ``fz``, dFz and longitudinal slip
+    stiffness K_xk (:func:`magic_formula`): its four curves side by side (:func:`_curves`)."""
+    b, shape, curvature, peak_y, peak_x = _curve_inputs(fz, dfz, stiffness_x, slip_angle, slip_ratio, t)
+    sines, cosines = sincos4(_curves(b, shape, curvature))
+    return _forces_of_curves(sines, cosines, peak_y, peak_x, slip_ratio, tyres)
+
+
+@njit(cache=True, forceinline=True)
 def _tyre_stiffness_x(fz, dfz, t):
     """One tyre's K_xk = Fz (p_Kx1 + p_Kx2 dFz) exp(p_Kx3 dFz) (Pacejka 2006, eq. 4.E15)."""
-    return fz * (t[PKX1] + t[PKX2] * dfz) * exp(t[PKX3] * dfz)
+    return _stiffness_of_exp(fz, dfz, exp(t[PKX3] * dfz), t)
+
+
+@njit(cache=True, forceinline=True)
+def _stiffness_of_exp(fz, dfz, exp_value, t):
+    """:func:`_tyre_stiffness_x` given its exp(p_Kx3 dFz)."""
+    return fz * (t[PKX1] + t[PKX2] * dfz) * exp_value
 
 
 @njit(cache=True, forceinline=True)
@@ -243,11 +277,13 @@ def _slip_ratio(share, tyres, tyre_stiffness_x, max_slip):
 
 
 @njit(cache=True, forceinline=True)
-def _corner(j, x, stroke, stroke_rate, road_j, road_rate_j, c_steer, s_steer, drive_force, brake_force, kin,
-            corner, matrices, scalars, tyre):
-    """One corner's tyre force and wheel-carrier terms (docs/model.md section 6): the contact point and its
-    velocity, tyre load, slip angle and ratio, Magic Formula forces in body axes, and their contributions to
-    the body's generalised forces (f), the carriers' h terms, and the stroke equation's lateral parts."""
+def _corner_contact(j, x, stroke, stroke_rate, road_j, road_rate_j, c_steer, s_steer, kin, corner, matrices,
+                    scalars, tyre):
+    """One corner's first part (docs/model.md section 6): the contact point and its velocity, the tyre load,
+    the tangent of the slip angle (v_lat / max(|v_long|, low speed), wheel axes) and the per-tyre load and
+    dFz. :func:`derivative_of` runs the four corners' parts side by side: this, the transcendentals of all
+    four (:func:`ehers_vehicle.elementary.atan4`, ``exp4``, ``atan16``, ``sincos16``), :func:`_corner_slip`,
+    :func:`_corner_terms`."""
     vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z = kin
     radius = scalars[RADIUS]
     cx = corner[CX, j]
@@ -272,15 +308,33 @@ def _corner(j, x, stroke, stroke_rate, road_j, road_rate_j, c_steer, s_steer, dr
     s_d = s_steer * front
     v_long = c_d * level_x + s_d * level_y
     v_lat = c_d * level_y - s_d * level_x
-    slip_angle = -atan(v_lat / max(np.abs(v_long), scalars[LOW_SPEED]))
-    # one exp for the slip stiffness and the Magic Formula
+    per_tyre, dfz = _load_factor(fz, corner[TYRES, j], tyre)
+    return (sine_raw, cy, cz, tan_beta, deflection, fz, c_d, s_d, v_lat / max(np.abs(v_long), scalars[LOW_SPEED]),
+            per_tyre, dfz)
+
+
+@njit(cache=True, forceinline=True)
+def _corner_slip(j, contact, slip_angle, exp_value, drive_force, brake_force, corner, scalars, tyre):
+    """A corner's slip ratio (the SLIP DEMAND of its force share, :func:`_slip_ratio`) and the inputs of its
+    four Magic Formula curves (:func:`_curve_inputs`) from :func:`_corner_contact`'s values, the slip angle
+    and exp(p_Kx3 dFz) (one exp for the slip stiffness and the Magic Formula)."""
+    per_tyre, dfz = contact[9], contact[10]
     tyres = corner[TYRES, j]
-    per_tyre, dfz = _load_factor(fz, tyres, tyre)
     share = corner[DRIVE, j] * drive_force + corner[BRAKE, j] * brake_force
-    tyre_stiffness_x = _tyre_stiffness_x(per_tyre, dfz, tyre)
+    tyre_stiffness_x = _stiffness_of_exp(per_tyre, dfz, exp_value, tyre)
     tyre_stiffness_x = tyre_stiffness_x if share != 0.0 else 0.0
     slip_ratio = _slip_ratio(share, tyres, tyre_stiffness_x, scalars[MAX_SLIP])
-    fx_wheel, fy_wheel = _combined_forces(per_tyre, dfz, tyre_stiffness_x, slip_angle, slip_ratio, tyres, tyre)
+    return _curve_inputs(per_tyre, dfz, tyre_stiffness_x, slip_angle, slip_ratio, tyre) + (slip_ratio,)
+
+
+@njit(cache=True, forceinline=True)
+def _corner_terms(j, stroke, stroke_rate, contact, fx_wheel, fy_wheel, kin, corner, matrices, scalars):
+    """A corner's tyre forces (wheel axes) turned to body axes and their contributions to the body's
+    generalised forces (f), the carriers' h terms and the stroke equation's lateral parts."""
+    vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z = kin
+    sine_raw, cy, cz, tan_beta, deflection, fz, c_d, s_d = contact[:8]
+    radius = scalars[RADIUS]
+    cx = corner[CX, j]
     # tyre forces in body axes (A^T): vertical at the undeformed-tyre point, horizontal at the road contact
     flx = c_d * fx_wheel - s_d * fy_wheel
     fly = s_d * fx_wheel + c_d * fy_wheel
@@ -342,18 +396,38 @@ def derivative_of(x, road, road_rate, damper_force, steer, speed_setpoint, corne
         scalars[SPEED_GAIN] * (speed_error + x[20] / scalars[INTEGRAL_TIME]), x[10], scalars)
     wv_x, wv_y, wv_z = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
     kin = (vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z)
-    f_0, h_0, lat_0, q_0, cl_0, cs_0, fz_0 = _corner(0, x, stroke, stroke_rate, road[0], road_rate[0], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
-    f_1, h_1, lat_1, q_1, cl_1, cs_1, fz_1 = _corner(1, x, stroke, stroke_rate, road[1], road_rate[1], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
-    f_2, h_2, lat_2, q_2, cl_2, cs_2, fz_2 = _corner(2, x, stroke, stroke_rate, road[2], road_rate[2], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
-    f_3, h_3, lat_3, q_3, cl_3, cs_3, fz_3 = _corner(3, x, stroke, stroke_rate, road[3], road_rate[3], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
+    # the four corners side by side: contact and load, then the transcendentals of all four together
+    p_0 = _corner_contact(0, x, stroke, stroke_rate, road[0], road_rate[0], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_1 = _corner_contact(1, x, stroke, stroke_rate, road[1], road_rate[1], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_2 = _corner_contact(2, x, stroke, stroke_rate, road[2], road_rate[2], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_3 = _corner_contact(3, x, stroke, stroke_rate, road[3], road_rate[3], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    slip_atan = atan4((p_0[8], p_1[8], p_2[8], p_3[8]))
+    exps = exp4((tyre[PKX3] * p_0[10], tyre[PKX3] * p_1[10], tyre[PKX3] * p_2[10], tyre[PKX3] * p_3[10]))
+    c_0 = _corner_slip(0, p_0, -slip_atan[0], exps[0], drive_force, brake_force, corner, scalars, tyre)
+    c_1 = _corner_slip(1, p_1, -slip_atan[1], exps[1], drive_force, brake_force, corner, scalars, tyre)
+    c_2 = _corner_slip(2, p_2, -slip_atan[2], exps[2], drive_force, brake_force, corner, scalars, tyre)
+    c_3 = _corner_slip(3, p_3, -slip_atan[3], exps[3], drive_force, brake_force, corner, scalars, tyre)
+    inner = atan16(c_0[0], c_1[0], c_2[0], c_3[0])
+    outer = atan16(_curve_outer(c_0, inner[0]), _curve_outer(c_1, inner[1]), _curve_outer(c_2, inner[2]),
+                   _curve_outer(c_3, inner[3]))
+    trig = sincos16(_curve_angle(c_0, outer[0]), _curve_angle(c_1, outer[1]), _curve_angle(c_2, outer[2]),
+                    _curve_angle(c_3, outer[3]))
+    fx_0, fy_0 = _forces_of_curves(trig[0][0], trig[0][1], c_0[3], c_0[4], c_0[5], corner[TYRES, 0])
+    fx_1, fy_1 = _forces_of_curves(trig[1][0], trig[1][1], c_1[3], c_1[4], c_1[5], corner[TYRES, 1])
+    fx_2, fy_2 = _forces_of_curves(trig[2][0], trig[2][1], c_2[3], c_2[4], c_2[5], corner[TYRES, 2])
+    fx_3, fy_3 = _forces_of_curves(trig[3][0], trig[3][1], c_3[3], c_3[4], c_3[5], corner[TYRES, 3])
+    f_0, h_0, lat_0, q_0, cl_0, cs_0, fz_0 = _corner_terms(0, stroke, stroke_rate, p_0, fx_0, fy_0, kin, corner,
+                                                           matrices, scalars)
+    f_1, h_1, lat_1, q_1, cl_1, cs_1, fz_1 = _corner_terms(1, stroke, stroke_rate, p_1, fx_1, fy_1, kin, corner,
+                                                           matrices, scalars)
+    f_2, h_2, lat_2, q_2, cl_2, cs_2, fz_2 = _corner_terms(2, stroke, stroke_rate, p_2, fx_2, fy_2, kin, corner,
+                                                           matrices, scalars)
+    f_3, h_3, lat_3, q_3, cl_3, cs_3, fz_3 = _corner_terms(3, stroke, stroke_rate, p_3, fx_3, fy_3, kin, corner,
+                                                           matrices, scalars)
     zero6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     f = _add6(_add6(_add6(_add6(zero6, f_0), f_1), f_2), f_3)  # tyre-force sums of the body's generalised forces
     h = _add6(_add6(_add6(_add6(zero6, h_0), h_1), h_2), h_3)  # wheel carriers' h (Kane: sum_i m_i V_i^T (c_i - g))
