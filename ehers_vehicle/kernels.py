@@ -372,40 +372,17 @@ def _add6(a, b):
 
 
 @njit(cache=True, forceinline=True)
-def derivative_of(x, road, road_rate, damper_force, steer, speed_setpoint, corner, matrices, scalars, tyre,
-                  mass_rest, mass_lower_linear, mass_lower_quadratic):
-    """State derivative (21-tuple) of one bus (docs/model.md section 6; bus module docstring: Kane's
-    M(s) u' = Q - h(s, u)) from its state x (21-tuple) and inputs (4-tuples road, road_rate, damper_force;
-    steer, speed setpoint), plus the tyre loads (4), gravity in body axes (3) and generalised accelerations
-    (10) the outputs need. Straight-line scalar code (selects, no calls, no memory but the constant tables):
-    :func:`advance`'s batch loop inlines it and vectorises over the members."""
-    stroke = (x[6], x[7], x[8], x[9])
-    stroke_rate = (x[16], x[17], x[18], x[19])
-    vx, vy, vz = x[10], x[11], x[12]
-    wx, wy, wz = x[13], x[14], x[15]
-    s_phi, c_phi = sincos(x[3])
-    s_th, c_th = sincos(x[4])
-    # A = Ry(pitch) Rx(roll) (body -> yaw frame); its third row (r31, r32, r33) is R's
-    a01, a02 = s_th * s_phi, s_th * c_phi
-    r31, r32, r33 = -s_th, c_th * s_phi, c_th * c_phi
-    gravity = scalars[GRAVITY]
-    gbx, gby, gbz = -gravity * r31, -gravity * r32, -gravity * r33  # A^T (0, 0, -g)
-    s_steer, c_steer = sincos(steer)  # (exactly 0 and 1 at zero steer)
-    speed_error = speed_setpoint - x[10]
-    drive_force, brake_force = longitudinal_demand(
-        scalars[SPEED_GAIN] * (speed_error + x[20] / scalars[INTEGRAL_TIME]), x[10], scalars)
-    wv_x, wv_y, wv_z = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
-    kin = (vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z)
-    # the four corners side by side: contact and load, then the transcendentals of all four together
-    p_0 = _corner_contact(0, x, stroke, stroke_rate, road[0], road_rate[0], c_steer, s_steer, kin, corner, matrices,
-                          scalars, tyre)
-    p_1 = _corner_contact(1, x, stroke, stroke_rate, road[1], road_rate[1], c_steer, s_steer, kin, corner, matrices,
-                          scalars, tyre)
-    p_2 = _corner_contact(2, x, stroke, stroke_rate, road[2], road_rate[2], c_steer, s_steer, kin, corner, matrices,
-                          scalars, tyre)
-    p_3 = _corner_contact(3, x, stroke, stroke_rate, road[3], road_rate[3], c_steer, s_steer, kin, corner, matrices,
-                          scalars, tyre)
-    slip_atan = atan4((p_0[8], p_1[8], p_2[8], p_3[8]))
+def _drive_and_brake(speed_error, forward_speed, error_integral, scalars):
+    """(drivetrain force, service-brake force) of the speed controller (PI on the speed error and its integral,
+    :func:`longitudinal_demand`)."""
+    return longitudinal_demand(scalars[SPEED_GAIN] * (speed_error + error_integral / scalars[INTEGRAL_TIME]),
+                               forward_speed, scalars)
+
+
+@njit(cache=True, forceinline=True)
+def _tyre_forces(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner, scalars, tyre):
+    """The four corners' (Fx, Fy) in wheel axes from :func:`_corner_contact`'s values and the slip angles'
+    atans: the exps of the slip stiffness, the slip ratios, the sixteen Magic Formula curves side by side."""
     exps = exp4((tyre[PKX3] * p_0[10], tyre[PKX3] * p_1[10], tyre[PKX3] * p_2[10], tyre[PKX3] * p_3[10]))
     c_0 = _corner_slip(0, p_0, -slip_atan[0], exps[0], drive_force, brake_force, corner, scalars, tyre)
     c_1 = _corner_slip(1, p_1, -slip_atan[1], exps[1], drive_force, brake_force, corner, scalars, tyre)
@@ -420,6 +397,76 @@ def derivative_of(x, road, road_rate, damper_force, steer, speed_setpoint, corne
     fx_1, fy_1 = _forces_of_curves(trig[1][0], trig[1][1], c_1[3], c_1[4], c_1[5], corner[TYRES, 1])
     fx_2, fy_2 = _forces_of_curves(trig[2][0], trig[2][1], c_2[3], c_2[4], c_2[5], corner[TYRES, 2])
     fx_3, fy_3 = _forces_of_curves(trig[3][0], trig[3][1], c_3[3], c_3[4], c_3[5], corner[TYRES, 3])
+    return (fx_0, fy_0), (fx_1, fy_1), (fx_2, fy_2), (fx_3, fy_3)
+
+
+@njit(cache=True, forceinline=True)
+def _tyre_forces_rolling_front(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner, scalars, tyre):
+    """:func:`_tyre_forces` when the front corners (0 and 2) have no longitudinal force (share exactly 0: slip
+    ratio 0): their Fx = 0 and G_yk = 1 exactly (:func:`_forces_of_curves`' select), so only their pure lateral
+    curve is evaluated (the same operations: the same numbers), with the rear corners' eight curves."""
+    exps = exp4((tyre[PKX3] * p_1[10], tyre[PKX3] * p_3[10], tyre[PKX3] * p_0[10], tyre[PKX3] * p_2[10]))
+    c_1 = _corner_slip(1, p_1, -slip_atan[1], exps[0], drive_force, brake_force, corner, scalars, tyre)
+    c_3 = _corner_slip(3, p_3, -slip_atan[3], exps[1], drive_force, brake_force, corner, scalars, tyre)
+    peak_0, b_0, curvature_0 = _pure_lateral(p_0[9], p_0[10], -slip_atan[0], tyre)
+    peak_2, b_2, curvature_2 = _pure_lateral(p_2[9], p_2[10], -slip_atan[2], tyre)
+    front = ((b_0, b_2, 0.0, 0.0), (tyre[SHAPE_Y], tyre[SHAPE_Y], 0.0, 0.0), (curvature_0, curvature_2, 0.0, 0.0))
+    inner = atan16(c_1[0], c_3[0], front[0], front[0])
+    front_outer = _curve_outer(front, inner[2])  # (the repeated group and the zero lanes compile away)
+    outer = atan16(_curve_outer(c_1, inner[0]), _curve_outer(c_3, inner[1]), front_outer, front_outer)
+    angles = _curve_angle(front, outer[2])
+    trig = sincos16(_curve_angle(c_1, outer[0]), _curve_angle(c_3, outer[1]), angles, angles)
+    pure_0, pure_2 = peak_0 * trig[2][0][0], peak_2 * trig[2][0][1]
+    tyres_0, tyres_2 = corner[TYRES, 0], corner[TYRES, 2]
+    return ((0.0 * pure_0, tyres_0 * 1.0 * pure_0),
+            _forces_of_curves(trig[0][0], trig[0][1], c_1[3], c_1[4], c_1[5], corner[TYRES, 1]),
+            (0.0 * pure_2, tyres_2 * 1.0 * pure_2),
+            _forces_of_curves(trig[1][0], trig[1][1], c_3[3], c_3[4], c_3[5], corner[TYRES, 3]))
+
+
+@njit(cache=True, forceinline=True)
+def derivative_of(x, road, road_rate, damper_force, steer, speed_setpoint, corner, matrices, scalars, tyre,
+                  mass_rest, mass_lower_linear, mass_lower_quadratic, rolling_front=None):
+    """State derivative (21-tuple) of one bus (docs/model.md section 6; bus module docstring: Kane's
+    M(s) u' = Q - h(s, u)) from its state x (21-tuple) and inputs (4-tuples road, road_rate, damper_force;
+    steer, speed setpoint), plus the tyre loads (4), gravity in body axes (3) and generalised accelerations
+    (10) the outputs need. Straight-line scalar code (selects, no calls, no memory but the constant tables):
+    :func:`advance`'s batch loop inlines it and vectorises over the members. ``rolling_front`` (None, or True
+    when the caller knows that the front corners' longitudinal force shares are exactly 0: no drive on them,
+    no service brake) compiles the variant that skips their longitudinal curves (:func:`_tyre_forces_rolling_front`:
+    the same numbers)."""
+    stroke = (x[6], x[7], x[8], x[9])
+    stroke_rate = (x[16], x[17], x[18], x[19])
+    vx, vy, vz = x[10], x[11], x[12]
+    wx, wy, wz = x[13], x[14], x[15]
+    s_phi, c_phi = sincos(x[3])
+    s_th, c_th = sincos(x[4])
+    # A = Ry(pitch) Rx(roll) (body -> yaw frame); its third row (r31, r32, r33) is R's
+    a01, a02 = s_th * s_phi, s_th * c_phi
+    r31, r32, r33 = -s_th, c_th * s_phi, c_th * c_phi
+    gravity = scalars[GRAVITY]
+    gbx, gby, gbz = -gravity * r31, -gravity * r32, -gravity * r33  # A^T (0, 0, -g)
+    s_steer, c_steer = sincos(steer)  # (exactly 0 and 1 at zero steer)
+    speed_error = speed_setpoint - x[10]
+    drive_force, brake_force = _drive_and_brake(speed_error, x[10], x[20], scalars)
+    wv_x, wv_y, wv_z = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
+    kin = (vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z)
+    # the four corners side by side: contact and load, then the transcendentals of all four together
+    p_0 = _corner_contact(0, x, stroke, stroke_rate, road[0], road_rate[0], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_1 = _corner_contact(1, x, stroke, stroke_rate, road[1], road_rate[1], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_2 = _corner_contact(2, x, stroke, stroke_rate, road[2], road_rate[2], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_3 = _corner_contact(3, x, stroke, stroke_rate, road[3], road_rate[3], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    slip_atan = atan4((p_0[8], p_1[8], p_2[8], p_3[8]))
+    if rolling_front is None:
+        forces = _tyre_forces(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner, scalars, tyre)
+    else:
+        forces = _tyre_forces_rolling_front(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner,
+                                            scalars, tyre)
+    (fx_0, fy_0), (fx_1, fy_1), (fx_2, fy_2), (fx_3, fy_3) = forces
     f_0, h_0, lat_0, q_0, cl_0, cs_0, fz_0 = _corner_terms(0, stroke, stroke_rate, p_0, fx_0, fy_0, kin, corner,
                                                            matrices, scalars)
     f_1, h_1, lat_1, q_1, cl_1, cs_1, fz_1 = _corner_terms(1, stroke, stroke_rate, p_1, fx_1, fy_1, kin, corner,
@@ -609,7 +656,7 @@ def _add21(a, b):
 
 @njit(cache=True, error_model="numpy", pipeline_class=NoAliasCompiler)
 def _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic):
+                      tyre, mass_rest, lower_linear, lower_quadratic, rolling_front):
     """One RK4 stage of members lo .. hi - 1: the derivative at the state rows ``x_in`` and road rows ``q``
     (tuples of 1-D arrays, batch innermost) into ``k_out``, the outputs there into ``outputs`` (the caller
     passes scratch rows for the stages whose outputs it does not keep: no branch in the loop). The loop over
@@ -617,7 +664,8 @@ def _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outp
     iterations round exactly as the vector ones (no contraction, explicit FMAs only;
     tests/test_vehicle_kernels_simd.py). The ONE copy of :func:`derivative_of` that :func:`advance` compiles
     (the stages run one after another over the batch, not inlined four times in one loop: a quarter of the
-    code for LLVM, whose compile time grew faster than the function's size)."""
+    code for LLVM, whose compile time grew faster than the function's size). Two specialisations:
+    ``rolling_front`` None (general) or True (:func:`derivative_of`; :func:`_stage` picks)."""
     for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         x = _load21(x_in, b)
         f = (force[0][b], force[1][b], force[2][b], force[3][b])
@@ -625,9 +673,35 @@ def _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outp
         road = (q[0][b], q[1][b], q[2][b], q[3][b])
         k, tyre_load, gravity_body, acceleration = derivative_of(x, road, r, f, steer[b], setpoint[b], corner,
                                                                  matrices, scalars, tyre, mass_rest,
-                                                                 lower_linear, lower_quadratic)
+                                                                 lower_linear, lower_quadratic, rolling_front)
         _store21(k_out, b, k)
         _store_outputs(outputs, b, _output_values(x, k, tyre_load, gravity_body, acceleration, scalars))
+
+
+@njit(cache=True)
+def _front_rolls(lo, hi, x_in, setpoint, corner, scalars):
+    """True when no member lo .. hi - 1 of the stage state ``x_in`` has a longitudinal force on a front corner
+    (its share of the drivetrain and service-brake forces exactly 0, computed as :func:`derivative_of` does):
+    then :func:`_tyre_forces_rolling_front` gives every member's numbers (never for a front-driven bus)."""
+    for b in range(np.uint64(lo), np.uint64(hi)):
+        drive_force, brake_force = _drive_and_brake(setpoint[b] - x_in[10][b], x_in[10][b], x_in[20][b], scalars)
+        for j in (0, 2):
+            if corner[DRIVE, j] * drive_force + corner[BRAKE, j] * brake_force != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _stage(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic):
+    """One RK4 stage of members lo .. hi - 1 (:func:`_derivative_lanes`), in its rolling-front variant when
+    :func:`_front_rolls` allows it (a constant-speed ride: no brake, rear-axle drive)."""
+    if _front_rolls(lo, hi, x_in, setpoint, corner, scalars):
+        _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars,
+                          tyre, mass_rest, lower_linear, lower_quadratic, True)
+    else:
+        _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars,
+                          tyre, mass_rest, lower_linear, lower_quadratic, None)
 
 
 @njit(cache=True, pipeline_class=NoAliasCompiler)
@@ -675,17 +749,17 @@ def _rk4_substep(lo, hi, x_in, x_out, road, rate, force, steer, setpoint, output
     scratch outputs): the work rows."""
     k, total, stage, start, mid, end, scratch = rows
     _road_lanes(lo, hi, road, rate, offset, h, start, mid, end)
-    _derivative_lanes(lo, hi, x_in, start, rate, force, steer, setpoint, k, outputs, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, x_in, start, rate, force, steer, setpoint, k, outputs, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _first_combine(lo, hi, x_in, k, total, 0.5 * h, stage)
-    _derivative_lanes(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _middle_combine(lo, hi, x_in, k, total, 0.5 * h, stage)
-    _derivative_lanes(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _middle_combine(lo, hi, x_in, k, total, h, stage)
-    _derivative_lanes(lo, hi, stage, end, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, stage, end, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _last_combine(lo, hi, x_in, k, total, h, x_out)
 
 
@@ -801,8 +875,8 @@ def _lanes(values, road, road_rate, damper_force, steer, speed_setpoint, substep
     else:
         start = rows[3]
         _road_lanes(0, batch, road_rows, rate_rows, 0.0, 0.0, start, rows[4], rows[5])
-        _derivative_lanes(0, batch, xa, start, rate_rows, force_rows, soa[_STEER], soa[_SETPOINT], rows[0], out_rows,
-                          corner, matrices, scalars, tyre, mass_rest, lower_linear, lower_quadratic)
+        _stage(0, batch, xa, start, rate_rows, force_rows, soa[_STEER], soa[_SETPOINT], rows[0], out_rows, corner,
+               matrices, scalars, tyre, mass_rest, lower_linear, lower_quadratic)
 
 
 @njit(cache=True, error_model="numpy")
