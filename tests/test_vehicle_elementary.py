@@ -103,3 +103,38 @@ def test_atan_coefficients_are_the_committed_fit():
     fit = elementary.atan_coefficients()
     assert fit[:-1] == elementary._ATAN
     assert fit[-1] < 3.2e-17
+
+
+@njit(cache=False)
+def _side_by_side(x, out):
+    """Row 0..4: atan4, atan16, sin and cos of sincos4 / sincos16, exp4 over x in groups of 16; rows 5..8 the
+    scalar atan, sin, cos, exp."""
+    for first in range(0, x.shape[0], 16):
+        g = [(x[first + 4 * k], x[first + 4 * k + 1], x[first + 4 * k + 2], x[first + 4 * k + 3]) for k in range(4)]
+        a16 = elementary.atan16(g[0], g[1], g[2], g[3])
+        t16 = elementary.sincos16(g[0], g[1], g[2], g[3])
+        for k in range(4):
+            a4 = elementary.atan4(g[k])
+            s4, c4 = elementary.sincos4(g[k])
+            e4 = elementary.exp4(g[k])
+            for m in range(4):
+                i = first + 4 * k + m
+                out[0, i], out[1, i], out[2, i], out[3, i] = a4[m], a16[k][m], s4[m], c4[m]
+                out[4, i], out[5, i], out[6, i], out[7, i] = t16[k][0][m], t16[k][1][m], e4[m], 0.0
+                out[8, i], out[9, i] = elementary.atan(x[i]), elementary.exp(x[i])
+                out[10, i], out[11, i] = elementary.sin(x[i]), elementary.cos(x[i])
+
+
+def test_side_by_side_variants_are_the_scalar_functions_bit_for_bit():
+    """atan4/atan16, sincos4/sincos16 and exp4 (the kernels' interleaved evaluations) give exactly the scalar
+    functions' bits, signed zeros, infinities and NaN included."""
+    rng = np.random.default_rng(13)
+    special = [0.0, -0.0, np.inf, -np.inf, np.nan, 1e-310, -1e-310, 0.41421356237309503, 2.414213562373095,
+               1.0, -1.0, 709.8, -745.3, 2.0**28, -2.0**28 - 1.0, np.pi / 4, 1e300]
+    x = np.concatenate([special, rng.standard_normal(4000) * 3.0, rng.uniform(-40.0, 40.0, 4000)])
+    x = np.concatenate([x, np.zeros(-x.size % 16)])
+    out = np.empty((12, x.size))
+    _side_by_side(x, out)
+    bits = out.view(np.int64)
+    for row, scalar in ((0, 8), (1, 8), (2, 10), (3, 11), (4, 10), (5, 11), (6, 9)):
+        np.testing.assert_array_equal(bits[row], bits[scalar], err_msg=f"row {row}")

@@ -92,3 +92,61 @@ def test_a_mass_matrix_varying_outside_the_generated_entries_is_refused(monkeypa
     monkeypatch.setattr(bus_module, "VARYING_LOWER", bus_module.VARYING_LOWER[1:])
     with pytest.raises(ParameterError, match=r"mass matrix entries \[31\] \(flat, 10 x 10\) vary with the strokes"):
         bus_module.BusModel(load_bus_parameters())
+
+
+def _stage_rows(batch: int, seed: int):
+    """A structure-of-arrays work space (kernels.advance's rows) with varied states of a constant-speed ride
+    (no brake): strokes, rates, attitude, body rates, steer on some members."""
+    from ehers_vehicle import kernels
+    from ehers_vehicle.bus import BusModel
+
+    model = BusModel(load_bus_parameters(), batch=batch)
+    rng = np.random.default_rng(seed)
+    soa = np.zeros((kernels.N_SOA_ROWS, batch))
+    soa[kernels._XA + 2] = model.geometry.sprung_cg_height_m
+    soa[kernels._XA + 3:kernels._XA + 6] = rng.normal(0.0, 0.02, (3, batch))
+    soa[kernels._XA + 6:kernels._XA + 10] = rng.normal(0.0, 0.02, (4, batch))
+    soa[kernels._XA + 10] = 19.4 + rng.normal(0.0, 0.05, batch)
+    soa[kernels._XA + 11:kernels._XA + 16] = rng.normal(0.0, 0.05, (5, batch))
+    soa[kernels._XA + 16:kernels._XA + 20] = rng.normal(0.0, 0.2, (4, batch))
+    soa[kernels._XA + 20] = rng.normal(0.0, 0.01, batch)
+    soa[kernels._Q_START:kernels._Q_START + 4] = rng.normal(0.0, 0.01, (4, batch))
+    soa[kernels._RATE:kernels._RATE + 4] = rng.normal(0.0, 0.1, (4, batch))
+    soa[kernels._FORCE:kernels._FORCE + 4] = rng.normal(0.0, 2000.0, (4, batch))
+    soa[kernels._STEER] = rng.normal(0.0, 0.1, batch) * (rng.random(batch) < 0.5)
+    soa[kernels._SETPOINT] = soa[kernels._XA + 10] + rng.normal(0.0, 0.01, batch)
+    return model, soa
+
+
+def _run_stage(soa, model, rolling_front):
+    from ehers_vehicle import kernels
+
+    rows = lambda first, n: tuple(soa[first + i] for i in range(n))  # noqa: E731
+    k, out = np.zeros((21, soa.shape[1])), np.zeros((kernels.N_OUTPUT_ROWS, soa.shape[1]))
+    kernels._derivative_lanes(0, soa.shape[1], rows(kernels._XA, 21), rows(kernels._Q_START, 4),
+                              rows(kernels._RATE, 4), rows(kernels._FORCE, 4), soa[kernels._STEER],
+                              soa[kernels._SETPOINT], tuple(k), tuple(out), *model._tables, rolling_front)
+    return k, out
+
+
+def test_the_rolling_front_stage_gives_the_general_stage_numbers():
+    """The rolling-front variant of an RK4 stage (front corners without longitudinal force: their Fx = 0 and
+    G_yk = 1 exactly, their longitudinal curves skipped) gives the general variant's derivatives and outputs
+    to the bit, steer included; the stage check allows it only while no member brakes."""
+    from ehers_vehicle import kernels
+
+    model, soa = _stage_rows(23, seed=5)  # (5 vector bodies and 3 remainder iterations)
+    corner, scalars = model._tables[0], model._tables[2]
+    x_rows = tuple(soa[kernels._XA + i] for i in range(21))
+    assert kernels._front_rolls(0, 23, x_rows, soa[kernels._SETPOINT], corner, scalars)
+    general, rolling = _run_stage(soa, model, None), _run_stage(soa, model, True)
+    for name, a, b in (("derivative", general[0], rolling[0]), ("outputs", general[1], rolling[1])):
+        np.testing.assert_array_equal(a, b, err_msg=name)
+    assert np.abs(general[0][10:20]).max() > 0.0  # (a real derivative: accelerations)
+    soa[kernels._SETPOINT, 17] = 0.0  # member 17 asked to stop: service brakes on all four corners
+    assert not kernels._front_rolls(0, 23, x_rows, soa[kernels._SETPOINT], corner, scalars)
+    assert kernels._front_rolls(0, 17, x_rows, soa[kernels._SETPOINT], corner, scalars)  # (the others)
+    general, rolling = _run_stage(soa, model, None), _run_stage(soa, model, True)
+    assert not np.array_equal(general[0][:, 17], rolling[0][:, 17])  # (the braking front tyres' Fx is missing)
+    others = np.arange(23) != 17
+    np.testing.assert_array_equal(general[0][:, others], rolling[0][:, others])
