@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ehers_common.noalias import NoAliasCompiler
+
 #: Rows of the coefficient table (n_coefficients, n_units) that :func:`unit_step` reads, in this order
 #: (short names of ``unit.broadcast_coefficients``).
 COEFFICIENT_NAMES: tuple[str, ...] = (
@@ -75,19 +77,22 @@ def _substep(A, D, J, Ke, Kt, Ri, L, p_crack, r_v, k_v, R_l, k_l, C_l, B, T_c, F
     quad_a = gamma * c2
     quad_b = 1.0 + gamma * c1
     quad_c = Q - D * alpha + gamma * c0
+    # (branch-free: both cases computed, the right one selected, so the loop over the units vectorises; a case
+    # not taken may divide by zero, harmlessly: error_model="numpy")
     freewheel = quad_c < 0.0
-    bypass = 0.0
-    if freewheel:
-        discriminant = quad_b * quad_b - 4.0 * quad_a * quad_c
-        bypass = -2.0 * quad_c / (quad_b + np.sqrt(discriminant if discriminant > 0.0 else 0.0))
+    discriminant = quad_b * quad_b - 4.0 * quad_a * quad_c
+    root = -2.0 * quad_c / (quad_b + np.sqrt(discriminant if discriminant > 0.0 else 0.0))
+    bypass = root if freewheel else 0.0
     motor_drop = (Q + bypass - D * alpha) / gamma
     speed = alpha + beta * motor_drop
     # Coulomb stick: no positive sliding solution -> shaft at rest, the piston flow leaks through the motor.
-    if speed < 0.0:
-        speed = 0.0
-        bypass = 0.0
-        motor_drop = Q / C_l if C_l > 0.0 else 0.0
-        freewheel = False
+    stick = speed < 0.0
+    leak_drop = Q / C_l
+    leak_drop = leak_drop if C_l > 0.0 else 0.0
+    speed = 0.0 if stick else speed
+    bypass = 0.0 if stick else bypass
+    motor_drop = leak_drop if stick else motor_drop
+    freewheel = freewheel and not stick
     current = (inductive * current_old + Ke * speed) / electric
 
     motor_flow = Q + bypass
@@ -123,6 +128,60 @@ def _first_bad(values, low):
     return -1
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _unit_terms(coefficients, i, rate, resistance, speed, current, dt):
+    """One substep of unit i (:func:`_substep` on its coefficients, stroke rate, load resistance and state)."""
+    c = coefficients
+    v = rate[i]
+    A = c[0, i]
+    return _substep(A, c[1, i], c[2, i], c[3, i], c[4, i], c[5, i], c[6, i], c[7, i], c[8, i], c[9, i], c[10, i],
+                    c[11, i], c[12, i], c[13, i], c[14, i], c[15, i], c[16, i], A * np.abs(v), np.sign(v), v,
+                    speed[i], current[i], resistance[i], dt)
+
+
+@njit(cache=True, error_model="numpy", pipeline_class=NoAliasCompiler)
+def _unit_lanes(coefficients, rate, resistance, speed, current, substeps, sub_dt, new_speed, new_current, out):
+    """:func:`unit_step`'s substeps: the state at t into ``new_speed``, ``new_current``, then substep by
+    substep a loop over the units (straight-line code: it vectorises, 4 units per vector; every lane rounds
+    as the scalar code), the outputs summed into the rows ``out`` (a tuple of 1-D arrays: no overlap)."""
+    n = rate.shape[0]
+    for i in range(n):  # the state through the substeps lives in new_speed, new_current
+        new_speed[i] = speed[i]
+        new_current[i] = current[i]
+    # substep by substep, each a loop over the units (straight-line code: it vectorises, 4 units per vector)
+    for i in range(np.uint64(0), np.uint64(n)):
+        terms = _unit_terms(coefficients, i, rate, resistance, new_speed, new_current, sub_dt)
+        new_speed[i], new_current[i] = terms[0], terms[1]
+        # rows: damper_force, current, (voltage), shaft_speed, then terms[3:] in order
+        out[0][i], out[1][i], out[3][i] = terms[2], terms[1], terms[0]
+        out[4][i], out[5][i], out[6][i], out[7][i], out[8][i] = terms[3], terms[4], terms[5], terms[6], terms[7]
+        out[9][i], out[10][i], out[11][i], out[12][i], out[13][i] = terms[8], terms[9], terms[10], terms[11], terms[12]
+        out[14][i], out[15][i], out[16][i], out[17][i], out[18][i] = (terms[13], terms[14], terms[15], terms[16],
+                                                                      terms[17])
+    for substep in range(1, substeps):
+        for i in range(np.uint64(0), np.uint64(n)):
+            terms = _unit_terms(coefficients, i, rate, resistance, new_speed, new_current, sub_dt)
+            new_speed[i], new_current[i] = terms[0], terms[1]
+            out[0][i] += terms[2]
+            out[1][i] += terms[1]
+            out[3][i] += terms[0]
+            out[4][i] += terms[3]
+            out[5][i] += terms[4]
+            out[6][i] += terms[5]
+            out[7][i] += terms[6]
+            out[8][i] += terms[7]
+            out[9][i] += terms[8]
+            out[10][i] += terms[9]
+            out[11][i] += terms[10]
+            out[12][i] += terms[11]
+            out[13][i] += terms[12]
+            out[14][i] += terms[13]
+            out[15][i] += terms[14]
+            out[16][i] += terms[15]
+            out[17][i] += terms[16]
+            out[18][i] += terms[17]
+
+
 @njit(cache=True, error_model="numpy")
 def unit_step(coefficients, stroke, rate, resistance, speed, current, dt, substeps,
               new_speed, new_current, out):
@@ -140,39 +199,16 @@ def unit_step(coefficients, stroke, rate, resistance, speed, current, dt, subste
     if _first_bad(resistance, 0.0) >= 0:
         return 3
     sub_dt = dt / substeps
-    for i in range(rate.shape[0]):
-        c = coefficients[:, i]
-        A, D, J, Ke, Kt, Ri, L = c[0], c[1], c[2], c[3], c[4], c[5], c[6]
-        p_crack, r_v, k_v, R_l, k_l, C_l, B, T_c, F_seal, p_L = c[7], c[8], c[9], c[10], c[11], c[12], c[13], c[14], c[15], c[16]
-        v = rate[i]
-        R = resistance[i]
-        piston_flow = A * np.abs(v)
-        direction = np.sign(v)
-        w = speed[i]
-        I = current[i]  # noqa: E741
-        for substep in range(substeps):
-            terms = _substep(A, D, J, Ke, Kt, Ri, L, p_crack, r_v, k_v, R_l, k_l, C_l, B, T_c, F_seal, p_L,
-                             piston_flow, direction, v, w, I, R, sub_dt)
-            w, I = terms[0], terms[1]  # noqa: E741
-            # rows: damper_force, current, (voltage), shaft_speed, then terms[3:] in order
-            if substep == 0:
-                out[0, i] = terms[2]
-                out[1, i] = I
-                out[3, i] = w
-                for k in range(3, 18):
-                    out[k + 1, i] = terms[k]
-            else:
-                out[0, i] += terms[2]
-                out[1, i] += I
-                out[3, i] += w
-                for k in range(3, 18):
-                    out[k + 1, i] += terms[k]
+    n = rate.shape[0]
+    rows = (out[0], out[1], out[2], out[3], out[4], out[5], out[6], out[7], out[8], out[9], out[10], out[11], out[12],
+            out[13], out[14], out[15], out[16], out[17], out[18], out[19])
+    _unit_lanes(coefficients, rate, resistance, speed, current, substeps, sub_dt, new_speed, new_current, rows)
+    for i in range(n):
         if substeps > 1:
             for row in range(_STORED):
                 if row != _VOLTAGE:
                     out[row, i] = out[row, i] / substeps
-        out[_VOLTAGE, i] = out[1, i] * R
-        out[_STORED, i] = 0.5 * J * w**2 + 0.5 * L * I**2
-        new_speed[i] = w
-        new_current[i] = I
+        out[_VOLTAGE, i] = out[1, i] * resistance[i]
+        w, I = new_speed[i], new_current[i]  # noqa: E741
+        out[_STORED, i] = 0.5 * coefficients[2, i] * w**2 + 0.5 * coefficients[6, i] * I**2
     return INPUTS_OK

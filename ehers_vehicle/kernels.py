@@ -37,8 +37,8 @@ import math
 
 import numpy as np
 from numba import njit
-from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
+from ehers_common.noalias import NoAliasCompiler
 from ehers_vehicle.elementary import atan4, atan16, exp, exp4, sincos, sincos4, sincos16
 from ehers_vehicle.mass_solve import cholesky_solve, mass_lower
 
@@ -528,16 +528,6 @@ def _stroke_force(j, stroke, stroke_rate, q_tyre, lateral, carrier_lateral, carr
                         - _dot4(stroke, matrices, STIFFNESS, j)
                         - _dot4(stroke_rate, matrices, DAMPING, j) - stop - damper_force[j])
 # --------------------------------------------------------------------------------- the vectorised batch step
-class NoAliasCompiler(CompilerBase):
-    """numba's nopython pipeline with ``noalias`` on every array argument (what numba's parfors give their
-    gufuncs): the batch loops below write only to arrays that no other argument reaches, so LLVM needs no
-    run-time overlap checks between the state rows (without it: "too many memory checks", no vector code)."""
-
-    def define_pipelines(self):
-        self.state.flags.noalias = True
-        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
-
-
 @njit(cache=True, forceinline=True)
 def _load21(rows, b):
     return (rows[0][b], rows[1][b], rows[2][b], rows[3][b], rows[4][b], rows[5][b], rows[6][b], rows[7][b],
