@@ -2,7 +2,9 @@
 (:mod:`ehers_suspension.unit` documents the model and calls :func:`unit_step`; docs/model.md section 1).
 
 numba ``@njit(cache=True)``: one call advances every unit of a batch over all its substeps, looping over
-units and substeps in compiled code, so the per-step cost is one Python call instead of ~60 numpy calls.
+units and substeps in compiled code, so the per-step cost is one Python call instead of ~60 numpy calls. The
+substep is branch-free (the freewheel and stick cases both computed, the right values selected) and the loop
+over the units innermost (:func:`_unit_lanes`), so LLVM vectorises it (4 units per AVX2 vector).
 Each expression keeps the operand order of the numpy formulation it replaced, so the results are the
 same IEEE operations (bitwise equal, no fastmath). ``error_model="numpy"``: a division by zero gives
 inf/nan as numpy does instead of raising.

@@ -29,6 +29,11 @@ the result; atan's is a minimax-like fit, half the terms of its Taylor series):
   results down into the subnormal range round once); x > 709.78 gives inf, x < -745.2 gives 0, NaN stays
   NaN.
 
+Side by side: ``atan4``, ``sincos4``, ``exp4`` (a 4-tuple) and ``atan16``, ``sincos16`` (four 4-tuples) run
+the same operations as the scalar functions for each value, their polynomial steps interleaved so that the
+processor overlaps the independent dependency chains (the kernels' corners and curves); bit for bit the
+scalar results (tests/test_vehicle_elementary.py).
+
 Measured accuracy against numpy's float64 libm (tests/test_vehicle_elementary.py counts ulps over
 random samples and edge cases; the largest error seen): atan <= 1 ulp over all finite reals; sin and
 cos <= 2 ulp for |x| <= 1e5 (<= 1 ulp for |x| <= pi/4); exp <= 1 ulp for |x| <= 700. In the bus model

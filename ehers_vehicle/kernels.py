@@ -11,7 +11,16 @@ transcendentals of :mod:`ehers_vehicle.elementary` (branch-free polynomials, no 
 kernel called libm's atan, sin, cos and exp (~230 calls per member-step). :func:`advance` lays the batch
 out as a structure of arrays (one 1-D row per state, batch innermost) and :func:`_derivative_lanes` runs one
 RK4 stage of every member in one loop over the members, which LLVM vectorises (AVX2 here: 4 members per ymm
-register; :class:`NoAliasCompiler` tells it the rows do not overlap). No fastmath and no contraction: the
+register; :class:`NoAliasCompiler` tells it the rows do not overlap; unsigned indices spare each lane numba's
+negative-index wraparound, so rows load as whole vectors). That loop body is latency-bound (llvm-mca, Zen 3:
+~5,200 cycles per 4 members at IPC 1.3 against ~2,000 for its instructions alone), so :func:`derivative_of`
+runs the four corners side by side: each corner's contact and load, then the slip-angle atans and exps of
+all four and the sixteen Magic Formula curves with their sines and cosines in one interleaved stream
+(``atan4``, ``exp4``, ``atan16``, ``sincos16`` of :mod:`ehers_vehicle.elementary`), whose chains the
+processor overlaps (the same operations per value: the same numbers). A stage in which no member has a
+longitudinal force on a front corner (the constant-speed ride: rear-axle drive, no service brake) runs the
+rolling-front variant (:func:`_front_rolls`, :func:`_tyre_forces_rolling_front`): the front corners' Fx = 0
+and G_yk = 1 are exact there, so their longitudinal curves are skipped (10 curves instead of 16). No fastmath and no contraction: the
 vector lanes and the scalar remainder iterations round alike, so a member's numbers do not depend on the
 batch size or its place in it (tests/test_vehicle_kernels_simd.py). Against the libm kernel the scores
 differ by < 1e-10 relative (the functions are within 1-2 ulp of libm's; same test file). The small
