@@ -11,7 +11,16 @@ transcendentals of :mod:`ehers_vehicle.elementary` (branch-free polynomials, no 
 kernel called libm's atan, sin, cos and exp (~230 calls per member-step). :func:`advance` lays the batch
 out as a structure of arrays (one 1-D row per state, batch innermost) and :func:`_derivative_lanes` runs one
 RK4 stage of every member in one loop over the members, which LLVM vectorises (AVX2 here: 4 members per ymm
-register; :class:`NoAliasCompiler` tells it the rows do not overlap). No fastmath and no contraction: the
+register; :class:`NoAliasCompiler` tells it the rows do not overlap; unsigned indices spare each lane numba's
+negative-index wraparound, so rows load as whole vectors). That loop body is latency-bound (llvm-mca, Zen 3:
+~5,200 cycles per 4 members at IPC 1.3 against ~2,000 for its instructions alone), so :func:`derivative_of`
+runs the four corners side by side: each corner's contact and load, then the slip-angle atans and exps of
+all four and the sixteen Magic Formula curves with their sines and cosines in one interleaved stream
+(``atan4``, ``exp4``, ``atan16``, ``sincos16`` of :mod:`ehers_vehicle.elementary`), whose chains the
+processor overlaps (the same operations per value: the same numbers). A stage in which no member has a
+longitudinal force on a front corner (the constant-speed ride: rear-axle drive, no service brake) runs the
+rolling-front variant (:func:`_front_rolls`, :func:`_tyre_forces_rolling_front`): the front corners' Fx = 0
+and G_yk = 1 are exact there, so their longitudinal curves are skipped (10 curves instead of 16). No fastmath and no contraction: the
 vector lanes and the scalar remainder iterations round alike, so a member's numbers do not depend on the
 batch size or its place in it (tests/test_vehicle_kernels_simd.py). Against the libm kernel the scores
 differ by < 1e-10 relative (the functions are within 1-2 ulp of libm's; same test file). The small
@@ -37,9 +46,9 @@ import math
 
 import numpy as np
 from numba import njit
-from numba.core.compiler import CompilerBase, DefaultPassBuilder
 
-from ehers_vehicle.elementary import atan, cos, exp, sin, sincos
+from ehers_common.noalias import NoAliasCompiler
+from ehers_vehicle.elementary import atan4, atan16, exp, exp4, sincos, sincos4, sincos16
 from ehers_vehicle.mass_solve import cholesky_solve, mass_lower
 
 # --- rows of ``corner`` (each (4,), CORNERS order)
@@ -111,9 +120,26 @@ def longitudinal_slip_stiffness(load, tyres, t):
 
 
 @njit(cache=True, forceinline=True)
-def _curve(b_times_slip, shape, curvature):
-    """``C atan(B x - E (B x - atan(B x)))`` (Pacejka 2006, eq. 4.E4)."""
-    return shape * atan(b_times_slip - curvature * (b_times_slip - atan(b_times_slip)))
+def _curves(b_times_slip, shape, curvature):
+    """``C atan(B x - E (B x - atan(B x)))`` (Pacejka 2006, eq. 4.E4) of four curves side by side (4-tuples:
+    :func:`ehers_vehicle.elementary.atan4`, the numbers of four separate evaluations)."""
+    curves = (b_times_slip, shape, curvature)
+    return _curve_angle(curves, atan4(_curve_outer(curves, atan4(b_times_slip))))
+
+
+@njit(cache=True, forceinline=True)
+def _curve_outer(curves, inner):
+    """B x - E (B x - atan(B x)) of four curves ((B x, C, E) first in ``curves``) from atan(B x)."""
+    b, c = curves[0], curves[2]
+    return (b[0] - c[0] * (b[0] - inner[0]), b[1] - c[1] * (b[1] - inner[1]), b[2] - c[2] * (b[2] - inner[2]),
+            b[3] - c[3] * (b[3] - inner[3]))
+
+
+@njit(cache=True, forceinline=True)
+def _curve_angle(curves, outer):
+    """C atan(...) of four curves from the outer atan."""
+    shape = curves[1]
+    return shape[0] * outer[0], shape[1] * outer[1], shape[2] * outer[2], shape[3] * outer[3]
 
 
 @njit(cache=True, forceinline=True)
@@ -132,29 +158,42 @@ def _lateral_stiffness(fz, t):
 
 @njit(cache=True, forceinline=True)
 def _pure_lateral(fz, dfz, slip_angle, t):
-    """Pure-slip Fy0(alpha) of one tyre (Pacejka 2006, eqs. 4.E19-4.E30, shifts zero)."""
+    """Pure-slip Fy0(alpha) = D_y sin(curve) of one tyre (Pacejka 2006, eqs. 4.E19-4.E30, shifts zero): its
+    (D_y, B_y alpha, E_y); :func:`_combined_forces` evaluates the curve."""
     peak_y = t[MU0_Y] + t[MU1_Y] * dfz
     peak_y = (peak_y if peak_y > 0.0 else 0.0) * fz
     curvature_y = _minimum_one(t[E0_Y] + (t[E1_Y] + 0.0 * dfz) * dfz)
     b_y = _lateral_stiffness(fz, t) / (t[SHAPE_Y] * (peak_y if peak_y > 1e-9 else 1e-9)) * slip_angle
-    return peak_y * sin(_curve(b_y, t[SHAPE_Y], curvature_y))
+    return peak_y, b_y, curvature_y
 
 
 @njit(cache=True, forceinline=True)
-def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
-    """(Fx, Fy) of a corner under combined slip from one tyre's load ``fz``, dFz and longitudinal slip
-    stiffness K_xk (:func:`magic_formula`). At slip_ratio = 0 the law gives Fx = 0 (sin 0) and G_yk = 1
-    (cos 0) exactly; that case (a corner without longitudinal force) takes those values by a select."""
-    pure_y = _pure_lateral(fz, dfz, slip_angle, t)
+def _curve_inputs(fz, dfz, stiffness_x, slip_angle, slip_ratio, t):
+    """The four curves of a corner under combined slip (Fy0, Fx0, G_xa, G_yk: Pacejka 2006 eqs. 4.E9-4.E30,
+    4.E50-4.E67) as (B x, C, E) 4-tuples for :func:`_curves`, and the peaks D_y, D_x, from one tyre's load
+    ``fz``, dFz and longitudinal slip stiffness K_xk."""
+    peak_y, b_y, curvature_y = _pure_lateral(fz, dfz, slip_angle, t)
     peak_x = t[MU0_X] + t[MU1_X] * dfz
     peak_x = (peak_x if peak_x > 0.0 else 0.0) * fz
     curvature_x = _minimum_one(t[E0_X] + (t[E1_X] + t[E2_X] * dfz) * dfz)
     b_x = stiffness_x / (t[SHAPE_X] * (peak_x if peak_x > 1e-9 else 1e-9)) * slip_ratio
-    pure_x = peak_x * sin(_curve(b_x, t[SHAPE_X], curvature_x))
     combined_x = t[RB1_X] / np.sqrt(1.0 + (t[RB2_X] * slip_ratio) ** 2)  # B cos(atan(r2 slip))
     combined_y = t[RB1_Y] / np.sqrt(1.0 + (t[RB2_Y] * slip_angle) ** 2)
-    weight_x = cos(_curve(combined_x * slip_angle, t[RC_X], _minimum_one(t[RE0_X] + t[RE1_X] * dfz)))
-    weight_y = cos(_curve(combined_y * slip_ratio, t[RC_Y], _minimum_one(t[RE0_Y] + t[RE1_Y] * dfz)))
+    return ((b_y, b_x, combined_x * slip_angle, combined_y * slip_ratio),
+            (t[SHAPE_Y], t[SHAPE_X], t[RC_X], t[RC_Y]),
+            (curvature_y, curvature_x, _minimum_one(t[RE0_X] + t[RE1_X] * dfz),
+             _minimum_one(t[RE0_Y] + t[RE1_Y] * dfz)),
+            peak_y, peak_x)
+
+
+@njit(cache=True, forceinline=True)
+def _forces_of_curves(sines, cosines, peak_y, peak_x, slip_ratio, tyres):
+    """(Fx, Fy) of a corner from the sines and cosines of its four curve angles (:func:`_curve_inputs`'
+    order): Fy0 = D_y sin, Fx0 = D_x sin, G_xa and G_yk = cos, at least 0. At slip_ratio = 0 the law gives
+    Fx = 0 (sin 0) and G_yk = 1 (cos 0) exactly; that case (a corner without longitudinal force) takes those
+    values by a select."""
+    pure_y, pure_x = peak_y * sines[0], peak_x * sines[1]
+    weight_x, weight_y = cosines[2], cosines[3]
     weight_x = weight_x if weight_x > 0.0 else 0.0
     weight_y = weight_y if weight_y > 0.0 else 0.0
     pure = slip_ratio == 0.0
@@ -163,9 +202,24 @@ def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
 
 
 @njit(cache=True, forceinline=True)
+def _combined_forces(fz, dfz, stiffness_x, slip_angle, slip_ratio, tyres, t):
+    """(Fx, Fy) of a corner under combined slip from one tyre's load ``fz``, dFz and longitudinal slip
+    stiffness K_xk (:func:`magic_formula`): its four curves side by side (:func:`_curves`)."""
+    b, shape, curvature, peak_y, peak_x = _curve_inputs(fz, dfz, stiffness_x, slip_angle, slip_ratio, t)
+    sines, cosines = sincos4(_curves(b, shape, curvature))
+    return _forces_of_curves(sines, cosines, peak_y, peak_x, slip_ratio, tyres)
+
+
+@njit(cache=True, forceinline=True)
 def _tyre_stiffness_x(fz, dfz, t):
     """One tyre's K_xk = Fz (p_Kx1 + p_Kx2 dFz) exp(p_Kx3 dFz) (Pacejka 2006, eq. 4.E15)."""
-    return fz * (t[PKX1] + t[PKX2] * dfz) * exp(t[PKX3] * dfz)
+    return _stiffness_of_exp(fz, dfz, exp(t[PKX3] * dfz), t)
+
+
+@njit(cache=True, forceinline=True)
+def _stiffness_of_exp(fz, dfz, exp_value, t):
+    """:func:`_tyre_stiffness_x` given its exp(p_Kx3 dFz)."""
+    return fz * (t[PKX1] + t[PKX2] * dfz) * exp_value
 
 
 @njit(cache=True, forceinline=True)
@@ -232,11 +286,13 @@ def _slip_ratio(share, tyres, tyre_stiffness_x, max_slip):
 
 
 @njit(cache=True, forceinline=True)
-def _corner(j, x, stroke, stroke_rate, road_j, road_rate_j, c_steer, s_steer, drive_force, brake_force, kin,
-            corner, matrices, scalars, tyre):
-    """One corner's tyre force and wheel-carrier terms (docs/model.md section 6): the contact point and its
-    velocity, tyre load, slip angle and ratio, Magic Formula forces in body axes, and their contributions to
-    the body's generalised forces (f), the carriers' h terms, and the stroke equation's lateral parts."""
+def _corner_contact(j, x, stroke, stroke_rate, road_j, road_rate_j, c_steer, s_steer, kin, corner, matrices,
+                    scalars, tyre):
+    """One corner's first part (docs/model.md section 6): the contact point and its velocity, the tyre load,
+    the tangent of the slip angle (v_lat / max(|v_long|, low speed), wheel axes) and the per-tyre load and
+    dFz. :func:`derivative_of` runs the four corners' parts side by side: this, the transcendentals of all
+    four (:func:`ehers_vehicle.elementary.atan4`, ``exp4``, ``atan16``, ``sincos16``), :func:`_corner_slip`,
+    :func:`_corner_terms`."""
     vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z = kin
     radius = scalars[RADIUS]
     cx = corner[CX, j]
@@ -261,15 +317,33 @@ def _corner(j, x, stroke, stroke_rate, road_j, road_rate_j, c_steer, s_steer, dr
     s_d = s_steer * front
     v_long = c_d * level_x + s_d * level_y
     v_lat = c_d * level_y - s_d * level_x
-    slip_angle = -atan(v_lat / max(np.abs(v_long), scalars[LOW_SPEED]))
-    # one exp for the slip stiffness and the Magic Formula
+    per_tyre, dfz = _load_factor(fz, corner[TYRES, j], tyre)
+    return (sine_raw, cy, cz, tan_beta, deflection, fz, c_d, s_d, v_lat / max(np.abs(v_long), scalars[LOW_SPEED]),
+            per_tyre, dfz)
+
+
+@njit(cache=True, forceinline=True)
+def _corner_slip(j, contact, slip_angle, exp_value, drive_force, brake_force, corner, scalars, tyre):
+    """A corner's slip ratio (the SLIP DEMAND of its force share, :func:`_slip_ratio`) and the inputs of its
+    four Magic Formula curves (:func:`_curve_inputs`) from :func:`_corner_contact`'s values, the slip angle
+    and exp(p_Kx3 dFz) (one exp for the slip stiffness and the Magic Formula)."""
+    per_tyre, dfz = contact[9], contact[10]
     tyres = corner[TYRES, j]
-    per_tyre, dfz = _load_factor(fz, tyres, tyre)
     share = corner[DRIVE, j] * drive_force + corner[BRAKE, j] * brake_force
-    tyre_stiffness_x = _tyre_stiffness_x(per_tyre, dfz, tyre)
+    tyre_stiffness_x = _stiffness_of_exp(per_tyre, dfz, exp_value, tyre)
     tyre_stiffness_x = tyre_stiffness_x if share != 0.0 else 0.0
     slip_ratio = _slip_ratio(share, tyres, tyre_stiffness_x, scalars[MAX_SLIP])
-    fx_wheel, fy_wheel = _combined_forces(per_tyre, dfz, tyre_stiffness_x, slip_angle, slip_ratio, tyres, tyre)
+    return _curve_inputs(per_tyre, dfz, tyre_stiffness_x, slip_angle, slip_ratio, tyre) + (slip_ratio,)
+
+
+@njit(cache=True, forceinline=True)
+def _corner_terms(j, stroke, stroke_rate, contact, fx_wheel, fy_wheel, kin, corner, matrices, scalars):
+    """A corner's tyre forces (wheel axes) turned to body axes and their contributions to the body's
+    generalised forces (f), the carriers' h terms and the stroke equation's lateral parts."""
+    vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z = kin
+    sine_raw, cy, cz, tan_beta, deflection, fz, c_d, s_d = contact[:8]
+    radius = scalars[RADIUS]
+    cx = corner[CX, j]
     # tyre forces in body axes (A^T): vertical at the undeformed-tyre point, horizontal at the road contact
     flx = c_d * fx_wheel - s_d * fy_wheel
     fly = s_d * fx_wheel + c_d * fy_wheel
@@ -307,13 +381,69 @@ def _add6(a, b):
 
 
 @njit(cache=True, forceinline=True)
+def _drive_and_brake(speed_error, forward_speed, error_integral, scalars):
+    """(drivetrain force, service-brake force) of the speed controller (PI on the speed error and its integral,
+    :func:`longitudinal_demand`)."""
+    return longitudinal_demand(scalars[SPEED_GAIN] * (speed_error + error_integral / scalars[INTEGRAL_TIME]),
+                               forward_speed, scalars)
+
+
+@njit(cache=True, forceinline=True)
+def _tyre_forces(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner, scalars, tyre):
+    """The four corners' (Fx, Fy) in wheel axes from :func:`_corner_contact`'s values and the slip angles'
+    atans: the exps of the slip stiffness, the slip ratios, the sixteen Magic Formula curves side by side."""
+    exps = exp4((tyre[PKX3] * p_0[10], tyre[PKX3] * p_1[10], tyre[PKX3] * p_2[10], tyre[PKX3] * p_3[10]))
+    c_0 = _corner_slip(0, p_0, -slip_atan[0], exps[0], drive_force, brake_force, corner, scalars, tyre)
+    c_1 = _corner_slip(1, p_1, -slip_atan[1], exps[1], drive_force, brake_force, corner, scalars, tyre)
+    c_2 = _corner_slip(2, p_2, -slip_atan[2], exps[2], drive_force, brake_force, corner, scalars, tyre)
+    c_3 = _corner_slip(3, p_3, -slip_atan[3], exps[3], drive_force, brake_force, corner, scalars, tyre)
+    inner = atan16(c_0[0], c_1[0], c_2[0], c_3[0])
+    outer = atan16(_curve_outer(c_0, inner[0]), _curve_outer(c_1, inner[1]), _curve_outer(c_2, inner[2]),
+                   _curve_outer(c_3, inner[3]))
+    trig = sincos16(_curve_angle(c_0, outer[0]), _curve_angle(c_1, outer[1]), _curve_angle(c_2, outer[2]),
+                    _curve_angle(c_3, outer[3]))
+    fx_0, fy_0 = _forces_of_curves(trig[0][0], trig[0][1], c_0[3], c_0[4], c_0[5], corner[TYRES, 0])
+    fx_1, fy_1 = _forces_of_curves(trig[1][0], trig[1][1], c_1[3], c_1[4], c_1[5], corner[TYRES, 1])
+    fx_2, fy_2 = _forces_of_curves(trig[2][0], trig[2][1], c_2[3], c_2[4], c_2[5], corner[TYRES, 2])
+    fx_3, fy_3 = _forces_of_curves(trig[3][0], trig[3][1], c_3[3], c_3[4], c_3[5], corner[TYRES, 3])
+    return (fx_0, fy_0), (fx_1, fy_1), (fx_2, fy_2), (fx_3, fy_3)
+
+
+@njit(cache=True, forceinline=True)
+def _tyre_forces_rolling_front(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner, scalars, tyre):
+    """:func:`_tyre_forces` when the front corners (0 and 2) have no longitudinal force (share exactly 0: slip
+    ratio 0): their Fx = 0 and G_yk = 1 exactly (:func:`_forces_of_curves`' select), so only their pure lateral
+    curve is evaluated (the same operations: the same numbers), with the rear corners' eight curves."""
+    exps = exp4((tyre[PKX3] * p_1[10], tyre[PKX3] * p_3[10], tyre[PKX3] * p_0[10], tyre[PKX3] * p_2[10]))
+    c_1 = _corner_slip(1, p_1, -slip_atan[1], exps[0], drive_force, brake_force, corner, scalars, tyre)
+    c_3 = _corner_slip(3, p_3, -slip_atan[3], exps[1], drive_force, brake_force, corner, scalars, tyre)
+    peak_0, b_0, curvature_0 = _pure_lateral(p_0[9], p_0[10], -slip_atan[0], tyre)
+    peak_2, b_2, curvature_2 = _pure_lateral(p_2[9], p_2[10], -slip_atan[2], tyre)
+    front = ((b_0, b_2, 0.0, 0.0), (tyre[SHAPE_Y], tyre[SHAPE_Y], 0.0, 0.0), (curvature_0, curvature_2, 0.0, 0.0))
+    inner = atan16(c_1[0], c_3[0], front[0], front[0])
+    front_outer = _curve_outer(front, inner[2])  # (the repeated group and the zero lanes compile away)
+    outer = atan16(_curve_outer(c_1, inner[0]), _curve_outer(c_3, inner[1]), front_outer, front_outer)
+    angles = _curve_angle(front, outer[2])
+    trig = sincos16(_curve_angle(c_1, outer[0]), _curve_angle(c_3, outer[1]), angles, angles)
+    pure_0, pure_2 = peak_0 * trig[2][0][0], peak_2 * trig[2][0][1]
+    tyres_0, tyres_2 = corner[TYRES, 0], corner[TYRES, 2]
+    return ((0.0 * pure_0, tyres_0 * 1.0 * pure_0),
+            _forces_of_curves(trig[0][0], trig[0][1], c_1[3], c_1[4], c_1[5], corner[TYRES, 1]),
+            (0.0 * pure_2, tyres_2 * 1.0 * pure_2),
+            _forces_of_curves(trig[1][0], trig[1][1], c_3[3], c_3[4], c_3[5], corner[TYRES, 3]))
+
+
+@njit(cache=True, forceinline=True)
 def derivative_of(x, road, road_rate, damper_force, steer, speed_setpoint, corner, matrices, scalars, tyre,
-                  mass_rest, mass_lower_linear, mass_lower_quadratic):
+                  mass_rest, mass_lower_linear, mass_lower_quadratic, rolling_front=None):
     """State derivative (21-tuple) of one bus (docs/model.md section 6; bus module docstring: Kane's
     M(s) u' = Q - h(s, u)) from its state x (21-tuple) and inputs (4-tuples road, road_rate, damper_force;
     steer, speed setpoint), plus the tyre loads (4), gravity in body axes (3) and generalised accelerations
     (10) the outputs need. Straight-line scalar code (selects, no calls, no memory but the constant tables):
-    :func:`advance`'s batch loop inlines it and vectorises over the members."""
+    :func:`advance`'s batch loop inlines it and vectorises over the members. ``rolling_front`` (None, or True
+    when the caller knows that the front corners' longitudinal force shares are exactly 0: no drive on them,
+    no service brake) compiles the variant that skips their longitudinal curves (:func:`_tyre_forces_rolling_front`:
+    the same numbers)."""
     stroke = (x[6], x[7], x[8], x[9])
     stroke_rate = (x[16], x[17], x[18], x[19])
     vx, vy, vz = x[10], x[11], x[12]
@@ -327,22 +457,33 @@ def derivative_of(x, road, road_rate, damper_force, steer, speed_setpoint, corne
     gbx, gby, gbz = -gravity * r31, -gravity * r32, -gravity * r33  # A^T (0, 0, -g)
     s_steer, c_steer = sincos(steer)  # (exactly 0 and 1 at zero steer)
     speed_error = speed_setpoint - x[10]
-    drive_force, brake_force = longitudinal_demand(
-        scalars[SPEED_GAIN] * (speed_error + x[20] / scalars[INTEGRAL_TIME]), x[10], scalars)
+    drive_force, brake_force = _drive_and_brake(speed_error, x[10], x[20], scalars)
     wv_x, wv_y, wv_z = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
     kin = (vx, vy, vz, wx, wy, wz, r31, r32, r33, a01, a02, c_th, c_phi, s_phi, gbx, gby, gbz, wv_x, wv_y, wv_z)
-    f_0, h_0, lat_0, q_0, cl_0, cs_0, fz_0 = _corner(0, x, stroke, stroke_rate, road[0], road_rate[0], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
-    f_1, h_1, lat_1, q_1, cl_1, cs_1, fz_1 = _corner(1, x, stroke, stroke_rate, road[1], road_rate[1], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
-    f_2, h_2, lat_2, q_2, cl_2, cs_2, fz_2 = _corner(2, x, stroke, stroke_rate, road[2], road_rate[2], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
-    f_3, h_3, lat_3, q_3, cl_3, cs_3, fz_3 = _corner(3, x, stroke, stroke_rate, road[3], road_rate[3], c_steer,
-                                                     s_steer, drive_force, brake_force, kin, corner,
-                                                     matrices, scalars, tyre)
+    # the four corners side by side: contact and load, then the transcendentals of all four together
+    p_0 = _corner_contact(0, x, stroke, stroke_rate, road[0], road_rate[0], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_1 = _corner_contact(1, x, stroke, stroke_rate, road[1], road_rate[1], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_2 = _corner_contact(2, x, stroke, stroke_rate, road[2], road_rate[2], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    p_3 = _corner_contact(3, x, stroke, stroke_rate, road[3], road_rate[3], c_steer, s_steer, kin, corner, matrices,
+                          scalars, tyre)
+    slip_atan = atan4((p_0[8], p_1[8], p_2[8], p_3[8]))
+    if rolling_front is None:
+        forces = _tyre_forces(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner, scalars, tyre)
+    else:
+        forces = _tyre_forces_rolling_front(p_0, p_1, p_2, p_3, slip_atan, drive_force, brake_force, corner,
+                                            scalars, tyre)
+    (fx_0, fy_0), (fx_1, fy_1), (fx_2, fy_2), (fx_3, fy_3) = forces
+    f_0, h_0, lat_0, q_0, cl_0, cs_0, fz_0 = _corner_terms(0, stroke, stroke_rate, p_0, fx_0, fy_0, kin, corner,
+                                                           matrices, scalars)
+    f_1, h_1, lat_1, q_1, cl_1, cs_1, fz_1 = _corner_terms(1, stroke, stroke_rate, p_1, fx_1, fy_1, kin, corner,
+                                                           matrices, scalars)
+    f_2, h_2, lat_2, q_2, cl_2, cs_2, fz_2 = _corner_terms(2, stroke, stroke_rate, p_2, fx_2, fy_2, kin, corner,
+                                                           matrices, scalars)
+    f_3, h_3, lat_3, q_3, cl_3, cs_3, fz_3 = _corner_terms(3, stroke, stroke_rate, p_3, fx_3, fy_3, kin, corner,
+                                                           matrices, scalars)
     zero6 = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     f = _add6(_add6(_add6(_add6(zero6, f_0), f_1), f_2), f_3)  # tyre-force sums of the body's generalised forces
     h = _add6(_add6(_add6(_add6(zero6, h_0), h_1), h_2), h_3)  # wheel carriers' h (Kane: sum_i m_i V_i^T (c_i - g))
@@ -396,16 +537,6 @@ def _stroke_force(j, stroke, stroke_rate, q_tyre, lateral, carrier_lateral, carr
                         - _dot4(stroke, matrices, STIFFNESS, j)
                         - _dot4(stroke_rate, matrices, DAMPING, j) - stop - damper_force[j])
 # --------------------------------------------------------------------------------- the vectorised batch step
-class NoAliasCompiler(CompilerBase):
-    """numba's nopython pipeline with ``noalias`` on every array argument (what numba's parfors give their
-    gufuncs): the batch loops below write only to arrays that no other argument reaches, so LLVM needs no
-    run-time overlap checks between the state rows (without it: "too many memory checks", no vector code)."""
-
-    def define_pipelines(self):
-        self.state.flags.noalias = True
-        return [DefaultPassBuilder.define_nopython_pipeline(self.state)]
-
-
 @njit(cache=True, forceinline=True)
 def _load21(rows, b):
     return (rows[0][b], rows[1][b], rows[2][b], rows[3][b], rows[4][b], rows[5][b], rows[6][b], rows[7][b],
@@ -524,7 +655,7 @@ def _add21(a, b):
 
 @njit(cache=True, error_model="numpy", pipeline_class=NoAliasCompiler)
 def _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic):
+                      tyre, mass_rest, lower_linear, lower_quadratic, rolling_front):
     """One RK4 stage of members lo .. hi - 1: the derivative at the state rows ``x_in`` and road rows ``q``
     (tuples of 1-D arrays, batch innermost) into ``k_out``, the outputs there into ``outputs`` (the caller
     passes scratch rows for the stages whose outputs it does not keep: no branch in the loop). The loop over
@@ -532,23 +663,50 @@ def _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outp
     iterations round exactly as the vector ones (no contraction, explicit FMAs only;
     tests/test_vehicle_kernels_simd.py). The ONE copy of :func:`derivative_of` that :func:`advance` compiles
     (the stages run one after another over the batch, not inlined four times in one loop: a quarter of the
-    code for LLVM, whose compile time grew faster than the function's size)."""
-    for b in range(lo, hi):
+    code for LLVM, whose compile time grew faster than the function's size). Two specialisations:
+    ``rolling_front`` None (general) or True (:func:`derivative_of`; :func:`_stage` picks)."""
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         x = _load21(x_in, b)
         f = (force[0][b], force[1][b], force[2][b], force[3][b])
         r = (rate[0][b], rate[1][b], rate[2][b], rate[3][b])
         road = (q[0][b], q[1][b], q[2][b], q[3][b])
         k, tyre_load, gravity_body, acceleration = derivative_of(x, road, r, f, steer[b], setpoint[b], corner,
                                                                  matrices, scalars, tyre, mass_rest,
-                                                                 lower_linear, lower_quadratic)
+                                                                 lower_linear, lower_quadratic, rolling_front)
         _store21(k_out, b, k)
         _store_outputs(outputs, b, _output_values(x, k, tyre_load, gravity_body, acceleration, scalars))
+
+
+@njit(cache=True)
+def _front_rolls(lo, hi, x_in, setpoint, corner, scalars):
+    """True when no member lo .. hi - 1 of the stage state ``x_in`` has a longitudinal force on a front corner
+    (its share of the drivetrain and service-brake forces exactly 0, computed as :func:`derivative_of` does):
+    then :func:`_tyre_forces_rolling_front` gives every member's numbers (never for a front-driven bus)."""
+    for b in range(np.uint64(lo), np.uint64(hi)):
+        drive_force, brake_force = _drive_and_brake(setpoint[b] - x_in[10][b], x_in[10][b], x_in[20][b], scalars)
+        for j in (0, 2):
+            if corner[DRIVE, j] * drive_force + corner[BRAKE, j] * brake_force != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _stage(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic):
+    """One RK4 stage of members lo .. hi - 1 (:func:`_derivative_lanes`), in its rolling-front variant when
+    :func:`_front_rolls` allows it (a constant-speed ride: no brake, rear-axle drive)."""
+    if _front_rolls(lo, hi, x_in, setpoint, corner, scalars):
+        _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars,
+                          tyre, mass_rest, lower_linear, lower_quadratic, True)
+    else:
+        _derivative_lanes(lo, hi, x_in, q, rate, force, steer, setpoint, k_out, outputs, corner, matrices, scalars,
+                          tyre, mass_rest, lower_linear, lower_quadratic, None)
 
 
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _road_lanes(lo, hi, road, rate, offset, h, start, mid, end):
     """The road of a substep [t + offset, t + offset + h] (linear in time): at its start, middle and end."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         for j in range(4):
             value = road[j][b] + rate[j][b] * offset
             start[j][b] = value
@@ -559,7 +717,7 @@ def _road_lanes(lo, hi, road, rate, offset, h, start, mid, end):
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _first_combine(lo, hi, x_in, k, total, c, stage):
     """After RK4's k1: the sum starts at k1, the next stage's state is x + c k1."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         k_b = _load21(k, b)
         _store21(total, b, k_b)
         _store21(stage, b, _axpy21(_load21(x_in, b), c, k_b))
@@ -568,7 +726,7 @@ def _first_combine(lo, hi, x_in, k, total, c, stage):
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _middle_combine(lo, hi, x_in, k, total, c, stage):
     """After k2 or k3: sum + 2 k (the order of k1 + 2 k2 + 2 k3 + k4), the next stage's state x + c k."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         k_b = _load21(k, b)
         _store21(total, b, _axpy21(_load21(total, b), 2.0, k_b))
         _store21(stage, b, _axpy21(_load21(x_in, b), c, k_b))
@@ -577,7 +735,7 @@ def _middle_combine(lo, hi, x_in, k, total, c, stage):
 @njit(cache=True, pipeline_class=NoAliasCompiler)
 def _last_combine(lo, hi, x_in, k, total, h, x_out):
     """After k4: x + h / 6 (k1 + 2 k2 + 2 k3 + k4)."""
-    for b in range(lo, hi):
+    for b in range(np.uint64(lo), np.uint64(hi)):  # (unsigned: no negative-index wraparound per lane)
         _store21(x_out, b, _axpy21(_load21(x_in, b), h / 6.0, _add21(_load21(total, b), _load21(k, b))))
 
 
@@ -590,17 +748,17 @@ def _rk4_substep(lo, hi, x_in, x_out, road, rate, force, steer, setpoint, output
     scratch outputs): the work rows."""
     k, total, stage, start, mid, end, scratch = rows
     _road_lanes(lo, hi, road, rate, offset, h, start, mid, end)
-    _derivative_lanes(lo, hi, x_in, start, rate, force, steer, setpoint, k, outputs, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, x_in, start, rate, force, steer, setpoint, k, outputs, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _first_combine(lo, hi, x_in, k, total, 0.5 * h, stage)
-    _derivative_lanes(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _middle_combine(lo, hi, x_in, k, total, 0.5 * h, stage)
-    _derivative_lanes(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, stage, mid, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _middle_combine(lo, hi, x_in, k, total, h, stage)
-    _derivative_lanes(lo, hi, stage, end, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars,
-                      tyre, mass_rest, lower_linear, lower_quadratic)
+    _stage(lo, hi, stage, end, rate, force, steer, setpoint, k, scratch, corner, matrices, scalars, tyre,
+           mass_rest, lower_linear, lower_quadratic)
     _last_combine(lo, hi, x_in, k, total, h, x_out)
 
 
@@ -716,8 +874,8 @@ def _lanes(values, road, road_rate, damper_force, steer, speed_setpoint, substep
     else:
         start = rows[3]
         _road_lanes(0, batch, road_rows, rate_rows, 0.0, 0.0, start, rows[4], rows[5])
-        _derivative_lanes(0, batch, xa, start, rate_rows, force_rows, soa[_STEER], soa[_SETPOINT], rows[0], out_rows,
-                          corner, matrices, scalars, tyre, mass_rest, lower_linear, lower_quadratic)
+        _stage(0, batch, xa, start, rate_rows, force_rows, soa[_STEER], soa[_SETPOINT], rows[0], out_rows, corner,
+               matrices, scalars, tyre, mass_rest, lower_linear, lower_quadratic)
 
 
 @njit(cache=True, error_model="numpy")
