@@ -264,9 +264,30 @@ def _compiled_steps(first: int, n: int, roads, rates, bus_model: BusModel, bus_s
                 array[...] = copy
             done = run(0, batch, done)
     if done:
-        resistance_buffer[:, offset:offset + done] = resistance[:, None, :]
-        tyre_load_buffer[:, offset:offset + done] = scoreable_tyre_loads(tyre_load_buffer[:, offset:offset + done],
-                                                                          status, axis_steps=True)
+        def finish(lo: int, hi: int) -> None:
+            """The scorer's buffers of members lo .. hi - 1 completed (resistances, failed members' tyre
+            loads) and, when the chunk is complete, handed over (EpisodeScorer.drain_members: compiled, no GIL)."""
+            resistance_buffer[lo:hi, offset:offset + done] = resistance[lo:hi, None, :]
+            loads = tyre_load_buffer[lo:hi, offset:offset + done]
+            scoreable = scoreable_tyre_loads(loads, status[lo:hi], axis_steps=True)
+            if scoreable is not loads:
+                loads[...] = scoreable
+            if hand_over:
+                scorer.drain_members(lo, hi, done)
+
+        # the hand-over of a complete chunk runs in the two threads too, each on its own members (after the
+        # steps of both: a half stopped early redoes both halves above)
+        hand_over = len(ranges) > 1 and scorer.hand_over_due(done)
+        if hand_over:
+            second = _pool().submit(finish, *ranges[1])
+            try:
+                finish(*ranges[0])
+            finally:
+                error = second.exception()  # (waits: no thread still on this batch's arrays after a raise)
+            if error is not None:
+                raise error
+        else:
+            finish(0, batch)
         scorer.steps_added(done)
         bus_state = BusState(values, time_s, setpoint, status, event_time_s)
         unit_state = UnitState(shaft_speed=speed.reshape(batch, 4), current=current.reshape(batch, 4))

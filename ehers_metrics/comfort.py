@@ -23,6 +23,7 @@ import numpy as np
 
 from ehers_common.validation import ParameterError, check_non_negative, check_positive
 from ehers_interfaces.conditions import PAPER_K  # the paper's multiplying factors kx, ky, kz (the episode's default)
+from ehers_metrics import score_kernels
 from ehers_metrics.weighting_analog import check_weighting_name
 from ehers_metrics.weighting_digital import (
     DEFAULT_DESIGN,
@@ -190,7 +191,9 @@ class ComfortAccumulator:
 
     Keeps per axis the weighting filter state, the sums of a_w^2 and a_w^4, the running peak, the last
     1 s of a_w^2 (for the running r.m.s.) and its running maximum; no history is stored.
-    Equal to :func:`comfort_metrics` on the concatenated chunks.
+    Equal to :func:`comfort_metrics` on the concatenated chunks. The work is the compiled
+    :func:`ehers_metrics.score_kernels.comfort_update`; :meth:`update_members` runs it on a range of members
+    (threads on disjoint ranges, then :meth:`samples_added` once).
     """
 
     def __init__(self, fs_hz: float, k=PAPER_K, batch_shape: tuple[int, ...] = (),
@@ -199,14 +202,25 @@ class ComfortAccumulator:
         self.k = check_k_factors(k)
         self.batch_shape = tuple(int(size) for size in batch_shape)
         self.weightings = _check_weightings(weightings)
-        self._filters = [WeightingFilter(name, fs_hz, self.batch_shape, design) for name in self.weightings]
+        filters = [WeightingFilter(name, fs_hz, self.batch_shape, design) for name in self.weightings]
+        members = math.prod(self.batch_shape)
+        sections = max(filt.sos.shape[0] for filt in filters)
+        #: per axis: the sections [b0 b1 b2 1 a1 a2] (unused rows zero), their count, the steady state of a unit
+        #: input, and the filter state of every member (axis, section, member, 2)
+        self._sos = np.zeros((3, sections, 6))
+        self._unit_state = np.zeros((3, sections, 2))
+        self._section_count = np.array([filt.sos.shape[0] for filt in filters], dtype=np.int64)
+        for axis, filt in enumerate(filters):
+            self._sos[axis, :filt.sos.shape[0]] = filt.sos
+            self._unit_state[axis, :filt.sos.shape[0]] = filt._unit_state
+        self._filter_state = np.zeros((3, sections, members, 2))
+        self._started = False  # the filter state is set from the first sample of the first non-empty chunk
         window = _window_length(self.fs_hz, MTVV_INTEGRATION_TIME_S)
-        shape = self.batch_shape + (3,)
-        self._sum_squares = np.zeros(shape)
-        self._sum_fourth = np.zeros(shape)
-        self._peak = np.zeros(shape)
-        self._max_window_sum = np.zeros(shape)
-        self._window_squares = np.zeros(self.batch_shape + (3, window))
+        self._sum_squares = np.zeros((members, 3))
+        self._sum_fourth = np.zeros((members, 3))
+        self._peak = np.zeros((members, 3))
+        self._max_window_sum = np.zeros((members, 3))
+        self._window_squares = np.zeros((members, 3, window))
         self.sample_count = 0
         self.settled_sample_count = 0  # samples filtered before the last restart_statistics()
 
@@ -215,15 +229,26 @@ class ComfortAccumulator:
         chunks = [np.asarray(values, dtype=float) for values in (ax, ay, az)]
         if any(chunk.shape != chunks[0].shape for chunk in chunks):
             raise ParameterError(f"ax, ay, az shapes {[chunk.shape for chunk in chunks]} must be equal")
-        weighted = np.stack([filt.process(chunk) for filt, chunk in zip(self._filters, chunks)], axis=-2)
-        squares = weighted**2
-        self._sum_squares += squares.sum(axis=-1)
-        self._sum_fourth += (squares**2).sum(axis=-1)
-        if weighted.shape[-1]:
-            self._peak = np.maximum(self._peak, np.abs(weighted).max(axis=-1))
-            sums, self._window_squares = _window_sums(self._window_squares, squares)
-            self._max_window_sum = np.maximum(self._max_window_sum, sums.max(axis=-1))
-        self.sample_count += weighted.shape[-1]
+        shape = chunks[0].shape
+        if shape[:-1] != self.batch_shape or len(shape) != len(self.batch_shape) + 1:
+            raise ParameterError(f"chunk shape = {shape} does not fit batch_shape {self.batch_shape} + (n,)")
+        n = shape[-1]
+        members = self._sum_squares.shape[0]
+        signal = np.stack([chunk.reshape(members, n) for chunk in chunks])
+        self.update_members(signal, n, 0, signal.shape[1])
+        self.samples_added(n)
+
+    def update_members(self, signal: np.ndarray, n: int, lo: int, hi: int) -> None:
+        """:meth:`update`'s work for members lo .. hi - 1 of ``signal`` (3, members, >= n: the first n columns
+        are the chunk; members flattened from batch_shape), without the GIL; then :meth:`samples_added`."""
+        score_kernels.comfort_update(lo, hi, signal, n, self._sos, self._section_count, self._unit_state,
+                                     self._filter_state, not self._started, self._sum_squares, self._sum_fourth,
+                                     self._peak, self._max_window_sum, self._window_squares)
+
+    def samples_added(self, n: int) -> None:
+        """Bookkeeping once every member took a chunk of ``n`` samples (:meth:`update_members`)."""
+        self.sample_count += n
+        self._started = self._started or n > 0
 
     def restart_statistics(self) -> None:
         """Forget the sums, peaks and running window but keep the filters' state.
@@ -243,15 +268,16 @@ class ComfortAccumulator:
     def result(self) -> ComfortResult:
         """The values so far; refuses a signal too short for the weightings to settle."""
         _check_settled(self.sample_count + self.settled_sample_count, self.weightings, self.fs_hz)
+        shape = self.batch_shape + (3,)
         return ComfortResult(
             fs_hz=self.fs_hz,
             sample_count=self.sample_count,
             k=self.k,
             weightings=self.weightings,
-            weighted_rms=_rms_from_sum(self._sum_squares, self.sample_count),
-            vdv=_vdv_from_sum(self._sum_fourth, self.fs_hz),
-            peak=self._peak.copy(),
-            mtvv=np.sqrt(self._max_window_sum / self._window_squares.shape[-1]),
+            weighted_rms=_rms_from_sum(self._sum_squares, self.sample_count).reshape(shape),
+            vdv=_vdv_from_sum(self._sum_fourth, self.fs_hz).reshape(shape),
+            peak=self._peak.reshape(shape).copy(),
+            mtvv=np.sqrt(self._max_window_sum / self._window_squares.shape[-1]).reshape(shape),
         )
 
 

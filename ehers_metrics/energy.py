@@ -11,11 +11,13 @@ the sum of R_i I_i^2.) Integrals use the rectangle rule: sample k stands for [t_
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ehers_common.validation import ParameterError, check_positive
+from ehers_metrics import score_kernels
 from ehers_metrics.corner_arrays import CORNERS, as_time_chunk, check_corner_array
 
 UNITS = CORNERS
@@ -74,21 +76,49 @@ def energy_metrics(currents, load_resistance_ohm, dt_s: float) -> EnergyResult:
 
 
 class EnergyAccumulator:
-    """Streaming ENG: ``update(currents, load_resistance_ohm)`` with (*batch, n, 4) or one step (*batch, 4)."""
+    """Streaming ENG: ``update(currents, load_resistance_ohm)`` with (*batch, n, 4) or one step (*batch, 4).
+
+    The work is the compiled :func:`ehers_metrics.score_kernels.energy_update`; :meth:`update_members` runs
+    it on a range of members (threads on disjoint ranges, then :meth:`samples_added` once)."""
 
     def __init__(self, dt_s: float, batch_shape: tuple[int, ...] = ()):
         self.dt_s = check_positive("dt_s", dt_s, unit="s")
         self.batch_shape = tuple(int(size) for size in batch_shape)
-        self._sum_power = np.zeros(self.batch_shape)
-        self._sum_quarter_power_squared = np.zeros(self.batch_shape)
+        members = math.prod(self.batch_shape)
+        self._sum_power = np.zeros(members)
+        self._sum_quarter_power_squared = np.zeros(members)
         self.sample_count = 0
 
     def update(self, currents, load_resistance_ohm) -> None:
         values = as_time_chunk("currents", currents, self.batch_shape)
-        power = regenerated_power(values, load_resistance_ohm)
-        self._sum_power += power.sum(axis=-1)
-        self._sum_quarter_power_squared += ((power / UNITS) ** 2).sum(axis=-1)
-        self.sample_count += power.shape[-1]
+        step_shape = self.batch_shape + (UNITS,)
+        resistance = _check_resistance(load_resistance_ohm, step_shape)
+        if np.broadcast_shapes(resistance.shape, step_shape) != step_shape:
+            raise ParameterError(f"load_resistance_ohm shape = {resistance.shape} does not broadcast against one "
+                                 f"step's currents {step_shape} (use a scalar, (4,), (*batch, 1) or (*batch, 4))")
+        members, n = self._sum_power.shape[0], values.shape[-2]
+        per_member = np.ascontiguousarray(np.broadcast_to(resistance, step_shape).reshape(members, 1, UNITS))
+        self.update_members(np.ascontiguousarray(values.reshape(members, n, UNITS)), per_member, n, 0, members)
+        self.samples_added(n)
+
+    def update_members(self, currents: np.ndarray, load_resistance_ohm: np.ndarray, n: int, lo: int,
+                       hi: int) -> None:
+        """:meth:`update`'s work for members lo .. hi - 1, without the GIL: currents (members, >= n, 4) A (the
+        first n steps are the chunk; members flattened from batch_shape), load resistances (members, 1, 4)
+        ohm, or (members, >= n, 4) per step; then :meth:`samples_added`. Refuses (ParameterError) a current
+        that is not finite or a resistance not finite and > 0, before any change."""
+        code = score_kernels.energy_update(lo, hi, currents, load_resistance_ohm, n, self._sum_power,
+                                           self._sum_quarter_power_squared)
+        if code != score_kernels.OK:
+            check_corner_array("currents", currents[lo:hi, :n], "A", min_ndim=2)
+            per_step = load_resistance_ohm[lo:hi, :n]
+            _check_resistance(per_step, per_step.shape)
+            raise RuntimeError(f"energy_update refused members {lo}..{hi - 1} (code {code}) but the checks pass")
+
+    def samples_added(self, n: int) -> None:
+        """Bookkeeping once every member took a chunk of ``n`` steps (:meth:`update_members`)."""
+        self.sample_count += n
 
     def result(self) -> EnergyResult:
-        return _result(self._sum_power, self._sum_quarter_power_squared, self.sample_count, self.dt_s)
+        return _result(self._sum_power.reshape(self.batch_shape),
+                       self._sum_quarter_power_squared.reshape(self.batch_shape), self.sample_count, self.dt_s)

@@ -83,6 +83,7 @@ class EpisodeScorer:
         self._resistance = np.empty((self.batch, METRIC_CHUNK_STEPS, 4))
         self._tyre_load = np.empty((self.batch, METRIC_CHUNK_STEPS, 4))
         self._count = 0
+        self._drained: list[tuple[int, int]] = []  # member ranges drain_members took in this chunk
         self._scored_chunks = 0
         self.steps_done = 0
 
@@ -116,32 +117,67 @@ class EpisodeScorer:
 
     def steps_added(self, n: int) -> None:
         """Bookkeeping after ``n`` steps were written into the buffers (:meth:`add_step` or :meth:`buffers`):
-        hands the buffer over at the chunk boundaries of :meth:`room`."""
+        hands the buffer over at the chunk boundaries of :meth:`room` (the members no :meth:`drain_members`
+        call took yet)."""
         if n < 1 or n > self.room():
             raise ValueError(f"n = {n} steps is outside the allowed range [1, {self.room()}] (the room left)")
+        due = self.hand_over_due(n)
+        if self._drained and not due:
+            raise RuntimeError(f"members {self._drained} were handed over but {n} steps end no chunk")
         self._count += n
         k = self.steps_done + n - 1
         self.steps_done += n
-        if self._count == METRIC_CHUNK_STEPS or k == self.total_steps - 1 or k == self.warmup_steps - 1:
+        if due:
             self._drain(scored=k >= self.warmup_steps)
             if k == self.warmup_steps - 1:
                 self._comfort.restart_statistics()
 
+    def hand_over_due(self, n: int) -> bool:
+        """Whether :meth:`steps_added` of ``n`` more steps hands the buffer over: it fills the buffer or ends the
+        warm-up or the episode."""
+        k = self.steps_done + n - 1
+        return self._count + n == METRIC_CHUNK_STEPS or k == self.total_steps - 1 or k == self.warmup_steps - 1
+
+    def drain_members(self, lo: int, hi: int, n: int) -> None:
+        """The hand-over that ``n`` more steps (written into :meth:`buffers`, not yet :meth:`steps_added`) make
+        due, for members lo .. hi - 1 only, in the compiled kernels without the GIL: threads may hand over
+        disjoint ranges at once (the engine's two); :meth:`steps_added` (n) then hands over the rest and
+        does the bookkeeping. Raises as :meth:`add_step`'s hand-over for a bad input of the range."""
+        if not 0 <= lo < hi <= self.batch or n < 1 or n > self.room() or not self.hand_over_due(n):
+            raise ValueError(f"members {lo}..{hi - 1}, {n} steps: no hand-over of a batch of {self.batch} is due "
+                             f"(room {self.room()})")
+        self._drain_range(lo, hi, self._count + n, scored=self.steps_done + n - 1 >= self.warmup_steps)
+        self._drained.append((lo, hi))  # (list.append is atomic)
+
     def _drain(self, scored: bool) -> None:
+        """Hands the buffer's steps to the accumulators: the members no drain_members call took, then the
+        bookkeeping."""
         n, self._count = self._count, 0
-        self._comfort.update(*self._acceleration[:, :, :n].copy())
+        drained, self._drained = sorted(self._drained), []
+        start = 0
+        for lo, hi in drained:
+            if lo < start:
+                raise RuntimeError(f"members {lo}..{hi - 1} were handed over twice in one chunk")
+            if lo > start:
+                self._drain_range(start, lo, n, scored)
+            start = hi
+        if start < self.batch:
+            self._drain_range(start, self.batch, n, scored)
+        self._comfort.samples_added(n)
         if not scored:
             return
-        if self.comfort_only:
-            self._scored_chunks += 1
-            return
-        currents, resistance = self._current[:, :n], self._resistance[:, :n]
-        if np.all(resistance == resistance[:, :1]):
-            self._energy.update(currents.copy(), resistance[:, 0].copy())
-        else:  # semi-active: R changed within the chunk; R I^2 = (sqrt(R) I)^2 * 1 ohm
-            self._energy.update(np.sqrt(resistance) * currents, 1.0)
-        self._load_transfer.update(self._tyre_load[:, :n].copy())
+        if not self.comfort_only:
+            self._energy.samples_added(n)
+            self._load_transfer.samples_added(n)
         self._scored_chunks += 1
+
+    def _drain_range(self, lo: int, hi: int, n: int, scored: bool) -> None:
+        """Steps 0 .. n - 1 of the buffers of members lo .. hi - 1 to the accumulators (compiled, no GIL): the
+        ISO 2631-1 filters always, ENG (P = R I^2 per step, docs/model.md section 3) and LTR in the scored window."""
+        self._comfort.update_members(self._acceleration, n, lo, hi)
+        if scored and not self.comfort_only:
+            self._energy.update_members(self._current, self._resistance, n, lo, hi)
+            self._load_transfer.update_members(self._tyre_load, n, lo, hi)
 
     @property
     def scored_chunks(self) -> int:

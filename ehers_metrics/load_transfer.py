@@ -9,11 +9,13 @@ first sample if the record starts at or beyond it); NaN marks "never" in arrays.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ehers_common.validation import ParameterError, check_finite, check_positive, check_range
+from ehers_metrics import score_kernels
 from ehers_metrics.corner_arrays import as_time_chunk, check_corner_array
 
 ROLLOVER_THRESHOLD = 1.0
@@ -85,31 +87,45 @@ def load_transfer_metrics(tyre_loads, dt_s: float, t0_s: float = 0.0,
 
 
 class LoadTransferAccumulator:
-    """Streaming LTR metrics: ``update(tyre_loads)`` with (*batch, n, 4) or one step (*batch, 4)."""
+    """Streaming LTR metrics: ``update(tyre_loads)`` with (*batch, n, 4) or one step (*batch, 4).
+
+    The work is the compiled :func:`ehers_metrics.score_kernels.load_transfer_update`; :meth:`update_members`
+    runs it on a range of members (threads on disjoint ranges, then :meth:`samples_added` once)."""
 
     def __init__(self, dt_s: float, batch_shape: tuple[int, ...] = (), t0_s: float = 0.0,
                  threshold: float = ROLLOVER_THRESHOLD):
         self.dt_s, self.t0_s, self.threshold = _check_timing(dt_s, t0_s, threshold)
         self.batch_shape = tuple(int(size) for size in batch_shape)
-        self._peak = np.zeros(self.batch_shape)
-        self._time = np.full(self.batch_shape, np.nan)
-        self._last_abs = np.full(self.batch_shape, np.nan)
+        members = math.prod(self.batch_shape)
+        self._peak = np.zeros(members)
+        self._time = np.full(members, np.nan)
+        self._last_abs = np.full(members, np.nan)
         self.sample_count = 0
 
     def update(self, tyre_loads) -> None:
         loads = as_time_chunk("tyre_loads", tyre_loads, self.batch_shape)
-        if loads.shape[-2] == 0:
+        members, n = self._peak.shape[0], loads.shape[-2]
+        if n == 0:
             return
-        ltr = load_transfer_ratio(loads)
-        chunk_peak = _signed_peak(ltr)
-        self._peak = np.where(np.abs(chunk_peak) > np.abs(self._peak), chunk_peak, self._peak)
-        abs_ltr = np.abs(ltr)
-        crossing = _first_crossing(abs_ltr, self._last_abs, self.sample_count, self.threshold, self.dt_s, self.t0_s)
-        self._time = np.where(np.isnan(self._time), crossing, self._time)
-        self._last_abs = abs_ltr[..., -1]
-        self.sample_count += ltr.shape[-1]
+        self.update_members(np.ascontiguousarray(loads.reshape(members, n, 4)), n, 0, members)
+        self.samples_added(n)
+
+    def update_members(self, tyre_loads: np.ndarray, n: int, lo: int, hi: int) -> None:
+        """:meth:`update`'s work for members lo .. hi - 1, without the GIL: tyre loads (members, >= n, 4) N (the
+        first n steps are the chunk; members flattened from batch_shape); then :meth:`samples_added`. Refuses
+        (ParameterError, load_transfer_ratio's) a load that is not finite or a total load <= 0, before any change."""
+        code = score_kernels.load_transfer_update(lo, hi, tyre_loads, n, self.sample_count, self.threshold,
+                                                  self.dt_s, self.t0_s, self._peak, self._time, self._last_abs)
+        if code != score_kernels.OK:
+            load_transfer_ratio(tyre_loads[lo:hi, :n])
+            raise RuntimeError(f"load_transfer_update refused members {lo}..{hi - 1} (code {code}) but the checks pass")
+
+    def samples_added(self, n: int) -> None:
+        """Bookkeeping once every member took a chunk of ``n`` steps (:meth:`update_members`)."""
+        self.sample_count += n
 
     def result(self) -> LoadTransferResult:
         if self.sample_count == 0:
             raise ParameterError("no samples: the LTR metrics need at least one step of tyre loads")
-        return LoadTransferResult(self._peak.copy(), self._time.copy(), self.threshold)
+        return LoadTransferResult(self._peak.reshape(self.batch_shape).copy(),
+                                  self._time.reshape(self.batch_shape).copy(), self.threshold)
