@@ -24,7 +24,10 @@ steps 1-4, the scorer's buffering and, with ``record=True``, the histories' rows
 in one numba call, calling the very kernels ``EhersUnits.step`` and ``BusModel.advance`` call
 (``ehers_suspension.kernels.unit_step``, ``ehers_vehicle.kernels.advance``), so the numbers (scores and
 histories) are bit for bit those of the Python loop (tests); the Python loop (``compiled=False``, the
-reference) calls the objects step by step like the graph's nodes do.
+reference) calls the objects step by step like the graph's nodes do. From THREAD_MIN_BATCH members the
+compiled loop's two threads also hand a complete chunk over to the scorer, each its own members
+(``EpisodeScorer.drain_members``: the accumulators' compiled kernels, ``ehers_metrics.score_kernels``, the
+code the graph's metrics node runs).
 """
 from __future__ import annotations
 

@@ -212,7 +212,7 @@ class ComfortAccumulator:
         self._section_count = np.array([filt.sos.shape[0] for filt in filters], dtype=np.int64)
         for axis, filt in enumerate(filters):
             self._sos[axis, :filt.sos.shape[0]] = filt.sos
-            self._unit_state[axis, :filt.sos.shape[0]] = filt._unit_state
+            self._unit_state[axis, :filt.sos.shape[0]] = filt.unit_state
         self._filter_state = np.zeros((3, sections, members, 2))
         self._started = False  # the filter state is set from the first sample of the first non-empty chunk
         window = _window_length(self.fs_hz, MTVV_INTEGRATION_TIME_S)

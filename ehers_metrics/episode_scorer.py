@@ -63,7 +63,8 @@ class EpisodeScorer:
     ISO 2631-1 weighting filters run from t = 0 so they have settled when the scored window starts after
     ``warmup_s`` (``ComfortAccumulator.restart_statistics``); ENG (docs/model.md section 3) and LTR count the
     scored window only. Steps are buffered and handed over in chunks of :data:`METRIC_CHUNK_STEPS`, the
-    warm-up's last step closing a chunk.
+    warm-up's last step closing a chunk; a hand-over is the accumulators' compiled kernels
+    (``ehers_metrics.score_kernels``) over the members, which threads may split (:meth:`drain_members`).
     """
 
     def __init__(self, conditions, gravity_mps2: float, batch: int = 1, comfort_only: bool = False) -> None:
@@ -112,7 +113,8 @@ class EpisodeScorer:
         """The step buffers, for a compiled loop that fills several steps at once exactly as :meth:`add_step`
         does (the same operations): acceleration (3, batch, chunk) = specific force with g taken off z,
         current, load resistance, tyre load (batch, chunk, 4); and the first free slot. Then
-        :meth:`steps_added` (at most :meth:`room` steps)."""
+        :meth:`steps_added` (at most :meth:`room` steps), after :meth:`drain_members` of some member ranges
+        when :meth:`hand_over_due`."""
         return self._acceleration, self._current, self._resistance, self._tyre_load, self._count
 
     def steps_added(self, n: int) -> None:
@@ -210,6 +212,14 @@ class EpisodeScorer:
         comfort, energy, transfer = self._comfort.result(), self._energy.result(), self._load_transfer.result()
         return EpisodeScores(comfort.a_xw, comfort.a_yw, comfort.a_zw, comfort.a_v, energy.eng_w,
                              energy.mean_power_w, energy.energy_j, transfer.peak_ltr)
+
+
+def load_kernels() -> None:
+    """Compile (or load from numba's cache) the hand-over's kernels with the types of a real episode: a
+    node calls it while starting, so its first chunk does not stall the episode."""
+    scorer = EpisodeScorer(ScoringWindow(step_s=1e-3, warmup_steps=1, total_steps=2, comfort_k=(1.0, 1.0, 1.0)), 9.81)
+    for _ in range(2):  # a warm-up chunk (the filters only), then a scored one (all three accumulators)
+        scorer.add_step(np.array([[0.0, 0.0, 9.81]]), np.zeros((1, 4)), np.ones((1, 4)), np.ones((1, 4)))
 
 
 def scoreable_tyre_loads(tyre_load: np.ndarray, status: np.ndarray, axis_steps: bool = False) -> np.ndarray:

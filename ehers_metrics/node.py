@@ -65,6 +65,7 @@ class MetricsNode(bench_node_class()):
         self.create_subscription(DiagnosticStatus, topics.BUS_STATUS, self._on_bus_status, topics.topic_qos(topics.BUS_STATUS))
         self.create_timer(0.2, self._check_overdue)
         self._scorer: episode_scorer.EpisodeScorer | None = None
+        episode_scorer.load_kernels()  # (compiled or loaded now, not at an episode's first chunk)
         self._episode_id: str | None = None
         self._bus_status = None
         self._bus_finished_at = 0.0

@@ -319,7 +319,8 @@ class WeightingFilter:
         self.fs_hz = check_sampling_rate(fs_hz)
         self.batch_shape = tuple(int(size) for size in batch_shape)
         self.sos = design_weighting_sos(name, fs_hz, design)
-        self._unit_state = signal.sosfilt_zi(self.sos)  # steady state for a unit constant input
+        #: sosfilt_zi: the sections' state (n_sections, 2) in the steady state of a unit constant input
+        self.unit_state = signal.sosfilt_zi(self.sos)
         self._state: np.ndarray | None = None
 
     def reset(self) -> None:
@@ -337,7 +338,7 @@ class WeightingFilter:
             return values.copy()
         if self._state is None:
             first = values[..., 0]
-            unit_state = self._unit_state.reshape((self.sos.shape[0],) + (1,) * first.ndim + (2,))
+            unit_state = self.unit_state.reshape((self.sos.shape[0],) + (1,) * first.ndim + (2,))
             self._state = unit_state * first[None, ..., None]
         from scipy import signal
 
