@@ -123,6 +123,24 @@ def test_a_failed_member_is_recorded_the_same_on_both_loops_with_its_frozen_stat
         assert np.array_equal(frozen, np.broadcast_to(frozen[0], frozen.shape)), name
 
 
+def test_a_failed_member_on_the_second_thread_is_handed_over_as_on_one_thread(monkeypatch):
+    """Batch 64 (two threads, each handing its own members over): member 40 rolls over in the warm-up, its
+    placeholder tyre loads come from its own thread; every score equals the one-range run's, NaN for it."""
+    from ehers_cosim import engine
+
+    bus = dataclasses.replace(load_bus_parameters(), max_internal_step_s=0.002, rollover_roll_limit_rad=0.05)
+    conditions = EpisodeConditions(duration_s=1.2, warmup_s=1.0, step_s=0.002, seed=5, road_class="E")
+    seeds = [5] * 64
+    seeds[40] = 6
+    assert len(engine._member_ranges(64)) == 2
+    threaded = run_episode(conditions, load_ehers_parameters(), bus, seeds=seeds)
+    monkeypatch.setattr(engine, "THREAD_MIN_BATCH", 10**9)
+    single = run_episode(conditions, load_ehers_parameters(), bus, seeds=seeds)
+    assert threaded.ok.tolist() == [member != 40 for member in range(64)]
+    for name in SCORES:
+        assert np.array_equal(getattr(threaded, name), getattr(single, name), equal_nan=True), name
+
+
 # --- the manoeuvres (ehers_cosim.maneuver_runner) on the compiled loop
 MANEUVER_FIELDS = ("time_s", "steer_rad", "ltr", "roll_rad", "roll_rate_rad_s", "lateral_acceleration_mps2",
                    "forward_speed_mps", "tyre_load_n", "status", "event_time_s")
