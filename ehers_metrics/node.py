@@ -71,6 +71,7 @@ class MetricsNode(bench_node_class()):
         # executor build its wait set over every entity every 0.2 s: ~1.4 ms, a real-time step in one process)
         self._overdue_timer = None
         self._scorer: episode_scorer.EpisodeScorer | None = None
+        episode_scorer.load_kernels()  # (compiled or loaded now, not at an episode's first chunk)
         self._episode_id: str | None = None
         self._bus_status = None
         self._bus_finished_at = 0.0
