@@ -259,11 +259,15 @@ def check_field(values: np.ndarray, topic: str, field: str, step: int, corners: 
     """``values`` (a (n,) float array of ``field`` of ``topic``, n = 4 corners or 1) if every one is finite and
     within :data:`INPUT_BOUNDS`; else raise :class:`InputFault` naming topic, field, corner, value and step.
 
-    The hot path is one comparison per value for a short array (a step's 4 corners: numpy's reductions cost
-    more than that there), two reductions on a long one; NaN fails every comparison; names are built only on
-    a fault."""
+    The hot path is Python's sum, min and max of a short array's values (a step's 4 corners: numpy's
+    reductions cost more there; a NaN or inf makes the sum non-finite, and then each value is compared), two
+    reductions on a long one; NaN fails every comparison; names are built only on a fault."""
     bound = INPUT_BOUNDS[(topic, field)]
     if values.size <= _SHORT:
+        # a NaN or inf makes the sum non-finite (so does an overflow of it: checked one by one below)
+        if values.size and math.isfinite(sum(listed := values.tolist())) and (
+                bound.low <= min(listed) and max(listed) <= bound.high):
+            return values
         if values.size and all(bound.low <= value <= bound.high for value in values.tolist()):
             return values
     elif values.min() >= bound.low and values.max() <= bound.high:

@@ -84,6 +84,16 @@ def _views(buffer: bytearray, offset: int, count: int) -> np.ndarray:
     return np.frombuffer(buffer, dtype="<f8", count=count, offset=offset)
 
 
+def _fill(view: np.ndarray | None, values, field: str) -> None:
+    """``view[:] = values`` flattened (a (members, n) array member-major); a field the writer lacks is a KeyError."""
+    if view is None:
+        raise KeyError(field)
+    try:
+        view[:] = values  # (n,) or (1, n): no reshape needed
+    except ValueError:
+        view[:] = np.reshape(values, -1)
+
+
 class _Writer:
     """What every writer shares: the buffer, its padding, the stamp, and ``bytes()`` of it."""
 
@@ -96,7 +106,8 @@ class _Writer:
         self._stamp_offset = stamp_offset
 
     def _set_stamp(self, time_ns: int) -> None:
-        self._STAMP.pack_into(self.buffer, self._stamp_offset, *divmod(int(time_ns), _NS_PER_S))
+        time_ns = int(time_ns)
+        self._STAMP.pack_into(self.buffer, self._stamp_offset, time_ns // _NS_PER_S, time_ns % _NS_PER_S)
 
     def __len__(self) -> int:
         return len(self.buffer)
@@ -125,14 +136,18 @@ class JointStateWriter(_Writer):
         self.names = tuple(names)
         self._fields = {field: _views(self.buffer, offset, count) for field, (offset, count) in offsets.items()
                         if field in fields}
+        self._position, self._velocity, self._effort = (self._fields.get(field) for field in JOINT_FIELDS)
 
     def encode(self, time_ns: int, position=None, velocity=None, effort=None) -> bytes:
         """The message stamped ``time_ns`` with the given fields (float64, one per name; a field left out
         keeps the values written last; a (members, 4) array is written member-major)."""
         self._set_stamp(time_ns)
-        for field, values in (("position", position), ("velocity", velocity), ("effort", effort)):
-            if values is not None:
-                self._fields[field][:] = np.reshape(values, -1)
+        if position is not None:
+            _fill(self._position, position, "position")
+        if velocity is not None:
+            _fill(self._velocity, velocity, "velocity")
+        if effort is not None:
+            _fill(self._effort, effort, "effort")
         return bytes(self.buffer)
 
 
@@ -146,13 +161,14 @@ class ImuWriter(_Writer):
         offset = layout.doubles(_IMU_DOUBLES)
         super().__init__(layout, stamp)
         self._values = _views(self.buffer, offset, _IMU_DOUBLES)
+        self._parts = (self._values[_IMU_ORIENTATION], self._values[_IMU_ANGULAR], self._values[_IMU_LINEAR])
 
     def encode(self, time_ns: int, orientation_xyzw, angular_velocity, linear_acceleration) -> bytes:
         self._set_stamp(time_ns)
-        values = self._values
-        values[_IMU_ORIENTATION] = orientation_xyzw
-        values[_IMU_ANGULAR] = angular_velocity
-        values[_IMU_LINEAR] = linear_acceleration
+        orientation, angular, linear = self._parts
+        orientation[:] = orientation_xyzw
+        angular[:] = angular_velocity
+        linear[:] = linear_acceleration
         return bytes(self.buffer)
 
 
@@ -296,7 +312,7 @@ class JointStateView(NamedTuple):
     effort: np.ndarray
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class _JointLayout:
     """Where a little-endian JointState's parts are, once parsed: a message of the same length, the same
     frame id and names and the same counts has its numbers at the same places."""
@@ -309,6 +325,16 @@ class _JointLayout:
     slices: tuple  # per field, its slice of the float64 from ``first``
     frame_id: str
     names: tuple
+    head_end: int  # 12 + len(head)
+
+    def plan(self, names: tuple, fields: tuple) -> tuple | None:
+        """The slices of ``fields`` if this layout has exactly ``names`` and one value per name in each."""
+        if self.names != tuple(names):
+            return None
+        indices = [JOINT_FIELDS.index(field) for field in fields]
+        if any(self.count_values[index] != len(names) for index in indices):
+            return None
+        return tuple(self.slices[index] for index in indices)
 
 
 class JointStateReader:
@@ -317,11 +343,18 @@ class JointStateReader:
 
     def __init__(self) -> None:
         self._layout: _JointLayout | None = None
+        self._plans: dict = {}  # (layout, names, fields) -> the fields' slices, or None: not those names
+
+    def _same_layout(self, data: bytes) -> _JointLayout | None:
+        layout = self._layout
+        if (layout is not None and len(data) == layout.length and data[12:layout.head_end] == layout.head
+                and layout.counts.unpack_from(data) == layout.count_values and data[:2] == b"\x00\x01"):
+            return layout
+        return None
 
     def decode(self, data: bytes) -> JointStateView:
-        layout = self._layout
-        if (layout is not None and len(data) == layout.length and data[12:len(layout.head) + 12] == layout.head
-                and layout.counts.unpack_from(data) == layout.count_values and data[:2] == b"\x00\x01"):
+        layout = self._same_layout(data)
+        if layout is not None:
             sec, nanosec = _STAMP_LE.unpack_from(data, 4)
             values = np.frombuffer(data, dtype="<f8", offset=layout.first, count=(len(data) - layout.first) // 8)
             position, velocity, effort = (values[part] for part in layout.slices)
@@ -331,6 +364,29 @@ class JointStateReader:
         if layout is not None:
             self._layout = layout
         return view
+
+    def fields(self, data: bytes, names: tuple, fields: tuple) -> tuple | None:
+        """``(stamp ns, field, field, ...)`` of a little-endian JointState whose names are exactly ``names`` (in
+        that order) with one value per name in each of ``fields`` (read-only float64 views), or None if the
+        message is not so (other names or order, another count, big-endian): :meth:`decode` it and read it
+        by name. A malformed message raises WireError as :meth:`decode` does."""
+        layout = self._same_layout(data)
+        if layout is None:
+            _, layout = self._parse(data)
+            if layout is None:
+                return None
+            self._layout = layout
+        key = (layout, names, fields)
+        plan = self._plans.get(key, False)
+        if plan is False:
+            if len(self._plans) > 64:  # layouts of the past (a publisher that changes its names)
+                self._plans.clear()
+            plan = self._plans[key] = layout.plan(names, fields)
+        if plan is None:
+            return None
+        sec, nanosec = _STAMP_LE.unpack_from(data, 4)
+        values = np.frombuffer(data, dtype="<f8", offset=layout.first, count=(len(data) - layout.first) // 8)
+        return (sec * _NS_PER_S + nanosec, *(values[part] for part in plan))
 
     @staticmethod
     def _parse(data: bytes) -> tuple[JointStateView, _JointLayout | None]:
@@ -356,7 +412,7 @@ class JointStateReader:
         counts = struct.Struct("<" + "".join(f"{offset - previous}xI" for previous, offset in
                                              zip([0, count_offsets[0] + 4, count_offsets[1] + 4], count_offsets)))
         layout = _JointLayout(len(data), bytes(data[12:head_end]), counts, tuple(values.size for values in fields),
-                              first, slices, frame_id, tuple(names))
+                              first, slices, frame_id, tuple(names), head_end)
         return view, layout
 
 
@@ -370,12 +426,29 @@ class ImuView(NamedTuple):
     linear_acceleration: np.ndarray
 
 
+#: The layout of the last little-endian Imu decoded: (length, its bytes from offset 12 to the frame id's end,
+#: where that is, the frame id, offset of the first float64); a message of the same length and frame id has its
+#: numbers there.
+_imu_layout: tuple = (-1, b"", 0, "", 0)
+
+
 def decode_imu(data: bytes) -> ImuView:
     """A received sensor_msgs/Imu (the three vectors as views; covariances not read)."""
+    global _imu_layout
+    length, head, head_end, frame_id, first = _imu_layout
+    if len(data) == length and data[12:head_end] == head and data[:2] == b"\x00\x01":
+        sec, nanosec = _STAMP_LE.unpack_from(data, 4)
+        values = np.frombuffer(data, dtype="<f8", count=_IMU_DOUBLES, offset=first)
+        return ImuView(sec * _NS_PER_S + nanosec, frame_id, values[_IMU_ORIENTATION], values[_IMU_ANGULAR],
+                       values[_IMU_LINEAR])
     reader = _Reader(data, "sensor_msgs/Imu")
     time_ns = reader.stamp_ns()
     frame_id = reader.string("header.frame_id")
+    head_end = reader.offset
     values = reader.doubles(_IMU_DOUBLES, "the orientation, rates and accelerations")
+    if reader.order == "<" and reader.offset == len(data):  # the fast path for the next one (padding not compared)
+        first = reader.offset - 8 * _IMU_DOUBLES
+        _imu_layout = (len(data), bytes(data[12:head_end]), head_end, frame_id, first)
     return ImuView(time_ns, frame_id, values[_IMU_ORIENTATION], values[_IMU_ANGULAR], values[_IMU_LINEAR])
 
 

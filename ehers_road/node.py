@@ -35,6 +35,7 @@ class RoadProfileNode(bench_node_class()):
         self._steps = StepLoop(self)
         clock = self._steps.subscribe(Clock, topics.CLOCK, self._on_clock, topics.topic_qos(topics.CLOCK), raw=True)
         self._writer = wire.JointStateWriter(topics.CORNERS, ("position", "velocity"))  # CDR, filled again each step
+        self._send = self._publisher.handle.publish_raw  # the CDR bytes as they are (no rclpy message)
         self._road: episode_road.EpisodeRoad | None = None
         self._elevations = self._rates = None  # the current window: steps _first .. _first + len(_rates) - 1
         self._first = 0
@@ -71,7 +72,7 @@ class RoadProfileNode(bench_node_class()):
             self._first += self._rates.shape[0]
             self._elevations, self._rates = self._road.next_window(WINDOW_STEPS)
         row = k - self._first
-        self._publisher.publish(self._writer.encode(time_ns, position=self._elevations[row], velocity=self._rates[row]))
+        self._send(self._writer.encode(time_ns, position=self._elevations[row], velocity=self._rates[row]))
 
     def run(self, executor) -> None:
         self._steps.spin(executor)

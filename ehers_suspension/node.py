@@ -26,6 +26,7 @@ strokes of that episode.
 from __future__ import annotations
 
 import array
+import dataclasses
 import sys
 
 import numpy as np
@@ -45,12 +46,49 @@ from ehers_interfaces.ros_node import (
 from ehers_common.validation import ParameterError
 from ehers_suspension import parameters as parameter_module
 from ehers_suspension.parameters import EhersParameters
-from ehers_suspension.unit import EhersUnits
+from ehers_suspension.kernels import INPUTS_OK, OUTPUT_NAMES, unit_step
+from ehers_suspension.unit import EhersUnits, UnitState
 
 #: Safe range of the load-resistance command, ohm (defaults; ROS parameters).
 DEFAULT_MIN_LOAD_RESISTANCE_OHM = 1.0
 DEFAULT_MAX_LOAD_RESISTANCE_OHM = 1000.0
 RESISTANCE_LIMITS = ("min_load_resistance_ohm", "max_load_resistance_ohm")
+
+
+_STROKE_FIELDS = ("position", "velocity")
+#: Rows of the units kernel's output table (kernels.OUTPUT_NAMES) the answers carry.
+_FORCE_ROW, _CURRENT_ROW, _VOLTAGE_ROW = (OUTPUT_NAMES.index(name) for name in ("damper_force", "current", "voltage"))
+
+
+@dataclasses.dataclass
+class _UnitBuffers:
+    """An episode's step buffers: the kernel's inputs, its state (shaft speeds, currents) and a spare pair
+    for the next state (swapped each step), its output table, the expected stroke names, the publishers'
+    handles (the CDR bytes go to ``publish_raw``: no rclpy message)."""
+
+    names: tuple
+    coefficients: np.ndarray
+    substeps: int
+    resistance: np.ndarray  # the parameters' load resistance, flat (EhersUnits.step's default)
+    stroke: np.ndarray
+    stroke_rate: np.ndarray
+    state: tuple
+    spare: tuple
+    out: np.ndarray
+    force_send: object
+    generator: object
+    command_source: object = None
+    command: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, units: EhersUnits, names: tuple, force, generator) -> "_UnitBuffers":
+        size = len(names)
+        initial = units.initial_state()  # as EhersUnits.step would start from it
+        return cls(tuple(names), units._coefficients, units.substeps,
+                   np.ascontiguousarray(units._resistance, dtype=float).reshape(-1), np.empty(size), np.empty(size),
+                   (np.array(initial.shaft_speed, dtype=float).reshape(-1), np.array(initial.current, dtype=float).reshape(-1)),
+                   (np.empty(size), np.empty(size)), np.empty((len(OUTPUT_NAMES), size)), force.handle.publish_raw,
+                   generator.handle)
 
 
 def parameter_ranges() -> dict[str, tuple[float | None, float | None, str]]:
@@ -100,8 +138,8 @@ class EhersUnitsNode(bench_node_class()):
         self._force_writer = wire.JointStateWriter(topics.CORNERS, ("effort",))  # replaced for a batch episode
         self._generator_writer = wire.JointStateWriter(topics.CORNERS)
         self._units: EhersUnits | None = None
+        self._buffers: _UnitBuffers | None = None
         self._batch = 1
-        self._state = None
         self._dt = 0.0
         self._step_ns = 1
         self._resistance_command: np.ndarray | None = None
@@ -174,7 +212,7 @@ class EhersUnitsNode(bench_node_class()):
             self._generator_writer = wire.JointStateWriter(batch_contract.joint_names(batch))
         self._batch = batch
         self._units = EhersUnits(parameters, shape=(batch, 4))
-        self._state = self._units.initial_state()
+        self._buffers = _UnitBuffers.of(self._units, batch_contract.joint_names(batch), self._force, self._generator)
         self._dt = announcement.conditions.step_s
         self._step_ns = announcement.step_ns
         self._resistance_command = None
@@ -212,27 +250,57 @@ class EhersUnitsNode(bench_node_class()):
     def _on_stroke(self, data: bytes) -> None:
         if self._units is None or self._faulted:
             return
+        reader = self._stroke_reader
         try:  # the bus's own topic: a malformed one (an outside bus) is reported, not a crash
-            message = self._stroke_reader.decode(data)
+            read = reader.fields(data, self._buffers.names, _STROKE_FIELDS)  # the usual names: views at known offsets
+            message = reader.decode(data) if read is None else None
         except wire.WireError as error:
             self._report(topics.InputFault(str(error), topics.STROKE, "", "", "malformed", self._next_step))
             return
-        time_ns = message.stamp_ns
-        self._next_step = time_ns // self._step_ns + 1
-        batch = self._batch
-        try:
-            stroke = batch_contract.member_values(message, "position", batch, topics.STROKE)
-            stroke_rate = batch_contract.member_values(message, "velocity", batch, topics.STROKE)
-        except ParameterError as error:
-            self._report(topics.InputFault(str(error), topics.STROKE, "position", "", "", self._next_step - 1))
-            return
-        command = None if self._resistance_command is None else np.broadcast_to(self._resistance_command, (batch, 4))
-        self._state, outputs = self._units.step(self._state, stroke, stroke_rate, self._dt, load_resistance_ohm=command)
-        self._force.publish(self._force_writer.encode(time_ns, effort=outputs.damper_force))
-        if topics.has_subscribers(self._generator):
-            resistance = self._default_resistance if command is None else command
-            self._generator.publish(self._generator_writer.encode(
-                time_ns, position=outputs.current, velocity=outputs.voltage, effort=resistance))
+        if read is not None:
+            time_ns, stroke, stroke_rate = read
+            self._next_step = time_ns // self._step_ns + 1
+        else:  # other names or order: read by name
+            time_ns = message.stamp_ns
+            self._next_step = time_ns // self._step_ns + 1
+            batch = self._batch
+            try:
+                stroke = batch_contract.member_values(message, "position", batch, topics.STROKE)
+                stroke_rate = batch_contract.member_values(message, "velocity", batch, topics.STROKE)
+            except ParameterError as error:
+                self._report(topics.InputFault(str(error), topics.STROKE, "position", "", "", self._next_step - 1))
+                return
+        self._answer(time_ns, stroke, stroke_rate)
+
+    def _answer(self, time_ns: int, stroke, stroke_rate) -> None:
+        """One step of the units (the call ``EhersUnits.step`` makes: ``kernels.unit_step``, on buffers made
+        once for the episode) and its answers: the damper forces, and the generator while someone subscribes."""
+        buffers = self._buffers
+        buffers.stroke[:] = stroke.reshape(-1)
+        buffers.stroke_rate[:] = stroke_rate.reshape(-1)
+        command = self._resistance_command
+        if command is None:
+            resistance, shown = buffers.resistance, self._default_resistance
+        else:
+            if command is not buffers.command_source:  # a new command: its flat form once
+                buffers.command_source = command
+                buffers.command = np.ascontiguousarray(np.broadcast_to(command, (self._batch, 4))).reshape(-1)
+            resistance = shown = buffers.command
+        speed, current = buffers.state
+        new_speed, new_current = buffers.spare
+        out = buffers.out
+        if unit_step(buffers.coefficients, buffers.stroke, buffers.stroke_rate, resistance, speed, current, self._dt,
+                     buffers.substeps, new_speed, new_current, out) != INPUTS_OK:  # the model's own error, naming it
+            shape = (self._batch, 4)
+            self._units.step(UnitState(shaft_speed=speed.reshape(shape), current=current.reshape(shape)),
+                             stroke.reshape(shape), stroke_rate.reshape(shape), self._dt,
+                             load_resistance_ohm=None if command is None else resistance.reshape(shape))
+            raise AssertionError("the units' kernel refused inputs that EhersUnits.step accepts")  # pragma: no cover
+        buffers.state, buffers.spare = buffers.spare, buffers.state
+        buffers.force_send(self._force_writer.encode(time_ns, effort=out[_FORCE_ROW]))
+        if buffers.generator.get_subscription_count():
+            buffers.generator.publish_raw(self._generator_writer.encode(
+                time_ns, position=out[_CURRENT_ROW], velocity=out[_VOLTAGE_ROW], effort=shown))
 
     def run(self, executor) -> None:
         self._steps.spin(executor)

@@ -51,7 +51,8 @@ from ehers_interfaces.ros_node import (
     wait_for_matches,
 )
 from ehers_common.validation import ParameterError
-from ehers_vehicle.bus import BusModel, status_name
+from ehers_vehicle import kernels
+from ehers_vehicle.bus import STROKE_RATES, STROKES, BusModel, BusState, _outputs_from_table, status_name
 from ehers_vehicle.parameters import BusParameters
 from ehers_vehicle.tyre import TyreParameters
 
@@ -128,6 +129,7 @@ class BusDynamicsNode(bench_node_class()):
                          topics.TYRE_LOAD: wire.JointStateWriter(topics.CORNERS, ("effort",)),
                          topics.ODOMETRY: wire.OdometryWriter("odom", "base_link")}
         self._readers = {topics.ROAD: wire.JointStateReader(), topics.DAMPER_FORCE: wire.JointStateReader()}
+        self._input_names = {topics.ROAD: tuple(topics.CORNERS), topics.DAMPER_FORCE: tuple(topics.CORNERS)}
         self.create_service(Trigger, topics.START_EPISODE_SERVICE, self._on_start)
         self.create_service(Trigger, topics.RESET_SERVICE, self._on_reset)
 
@@ -222,22 +224,30 @@ class BusDynamicsNode(bench_node_class()):
         """One answer on a step topic: its stamp must be a step of the episode, requested, and not seen
         before; its fields valid (topics.check_field). A fault ends the episode (:meth:`_fail`). Before step 0
         is requested nothing is awaited: a message then is a late answer to the last episode (the stores are
-        cleared before step 0)."""
+        cleared before step 0). A message with the expected names in order is read as views at known offsets
+        (wire.JointStateReader.fields); any other is read by name (the same checks, the same faults)."""
         if self._running is None or self._requested < 0:
             return
         try:
+            names = self._input_names[topic]
+            reader = self._readers[topic]
             try:
-                message = self._readers[topic].decode(data)
+                read = reader.fields(data, names, fields)
+                message = reader.decode(data) if read is None else None
             except wire.WireError as error:
                 raise topics.InputFault(f"{error} (step {self._requested})", topic, "", "", "malformed",
                                         self._requested) from None
-            time_ns = message.stamp_ns
+            time_ns = message.stamp_ns if read is None else read[0]
             k = topics.step_of_stamp(topic, time_ns, self._step_ns, self._total_steps)
             if self._lockstep and k > self._requested:
                 raise topics.InputFault(f"{topic}: stamp t = {time_ns} ns is step {k}, not requested yet (the "
                                         f"latest request is step {self._requested})", topic, "header.stamp", "",
                                         time_ns, k)
-            if topic == topics.DAMPER_FORCE:  # one row per bus of the batch (batch_contract)
+            if read is not None:  # names as expected: the bounds of each field (one row per bus: the forces)
+                values = tuple(topics.check_field(part, topic, name, k, names) for part, name in zip(read[1:], fields))
+                if topic == topics.DAMPER_FORCE:
+                    values = tuple(part.reshape(self._batch, 4) for part in values)
+            elif topic == topics.DAMPER_FORCE:  # one row per bus of the batch (batch_contract)
                 values = tuple(batch_contract.input_member_values(message, name, self._batch, topic, k)
                                for name in fields)
             else:
@@ -393,7 +403,9 @@ class BusDynamicsNode(bench_node_class()):
         late_steps, lateness = 0, np.zeros(total)
         road = rate = force = None
         started = time.monotonic()
-        for k in range(total):
+        if not realtime:  # the lean loop of the lockstep (the real-time loop below skips it)
+            state = self._lockstep_steps(episode_id, model, state, dt, step_ns, total, timeout, command)
+        for k in range(total if realtime else 0):
             time_ns = k * step_ns
             self._step = k
             if realtime:
@@ -447,6 +459,118 @@ class BusDynamicsNode(bench_node_class()):
                          jitter_mean_s=float(lateness.mean()))
         return stats
 
+    def _lockstep_steps(self, episode_id: str, model: BusModel, state: BusState, dt: float, step_ns: int, total: int,
+                        timeout: float, command) -> BusState:
+        """The lockstep's steps (docs/graph.md "Lockstep"); returns the state after the last. Per step k: the
+        road and the forces stamped t_k (waited for at most ``timeout``), one compiled bus step
+        (``kernels.advance`` with the outputs at t_k and the state at t_k+1, the call ``bus_exchange`` makes,
+        as the engine's compiled loop calls it), the request of step k+1, the outputs at t_k.
+
+        Fewer Python calls per step than ``bus_exchange``: the buffers (state double-buffered, output
+        table, inputs) are made once and the kernel writes into them; the model's input checks are not
+        repeated (each input was checked on arrival: finite and within topics.INPUT_BOUNDS, steer within the
+        model's [-1, 1] rad); ``command``: a route's speed command per step."""
+        batch = model.batch
+        values, time_s, status, event = (np.array(part) for part in (state.values, state.time_s, state.status,
+                                                                    state.event_time_s))
+        setpoint = np.array(state.speed_setpoint_mps)
+        spare_values, spare_status, spare_event = np.empty_like(values), np.empty_like(status), np.empty_like(event)
+        table, work, tables = np.empty((batch, kernels.N_OUTPUT_COLUMNS)), model._work, model._tables
+        road, rate, force, steer = np.zeros((batch, 4)), np.zeros((batch, 4)), np.zeros((batch, 4)), np.zeros(batch)
+        advance, roads, forces, awaited, spin = kernels.advance, self._roads, self._forces, self._awaited, self._steps
+        monotonic = time.monotonic
+        request, outputs = self._request_sender(batch), self._output_sender(batch, table)
+        for k in range(total):
+            time_ns = k * step_ns
+            self._step = k
+            if k == 0:
+                request(time_ns, values)
+            deadline = None
+            while time_ns not in roads or time_ns not in forces:
+                if self._failure is not None:
+                    raise self._failure
+                now = monotonic()
+                if deadline is None:
+                    deadline = now + timeout
+                elif now >= deadline:
+                    missing = " and ".join(topic for topic, store in ((topics.ROAD, roads), (topics.DAMPER_FORCE, forces))
+                                           if time_ns not in store)
+                    raise EpisodeFailure(f"episode {episode_id}: timeout after {timeout:g} s waiting for {missing} at "
+                                         f"t = {time_ns * 1e-9:.6f} s (step {k})")
+                spin.spin_once(min(deadline - now, 0.05))
+                if self._abort:
+                    raise EpisodeAborted()
+            (road_k, rate_k), (force_k,) = roads.pop(time_ns), forces.pop(time_ns)
+            awaited[topics.ROAD] = awaited[topics.DAMPER_FORCE] = k + 1
+            if self._failure is not None:  # a bad input (of this step, or a late one reported meanwhile)
+                raise self._failure
+            road[:] = road_k  # every bus on the one road
+            rate[:] = rate_k
+            force[:] = force_k
+            steer.fill(self._steer)
+            if command is not None:  # a route: step k's speed command, as ehers_cosim.drive.run_drive gives it
+                setpoint[:] = command[k]
+            advance(values, time_s, status, event, road, rate, force, steer, setpoint, dt, True, True, *tables, table,
+                    spare_values, spare_status, spare_event, work)
+            time_s += dt  # (BusModel.advance's new state: time_s + dt)
+            if batch == 1 and spare_status[0]:
+                self._model_failed(episode_id, BusState(spare_values, time_s, setpoint, spare_status, spare_event), k, dt)
+            if k + 1 < total:  # the next request first: the units work while we publish
+                request(time_ns + step_ns, spare_values)
+            outputs(time_ns, values, spare_status)
+            spin.serve_if_due()  # the reset service, acknowledgements: between steps
+            if self._abort:
+                raise EpisodeAborted()
+            values, spare_values, status, spare_status, event, spare_event = (spare_values, values, spare_status, status,
+                                                                             spare_event, event)
+        return BusState(values, time_s, setpoint, status, event)
+
+    def _request_sender(self, batch: int):
+        """``send(time_ns, values)``: step k's request from the state values (batch, N_STATES) at t_k (as
+        :meth:`_publish_request`)."""
+        stroke_writer, clock_writer = self._writers[topics.STROKE].encode, self._writers[topics.CLOCK].encode
+        send_stroke, send_clock = self._stroke.handle.publish_raw, self._clock_publisher.handle.publish_raw
+        step_ns = self._step_ns
+
+        def send(time_ns: int, values: np.ndarray) -> None:
+            self._requested = time_ns // step_ns
+            send_stroke(stroke_writer(time_ns, position=values[:, STROKES], velocity=values[:, STROKE_RATES]))
+            send_clock(clock_writer(time_ns))
+
+        return send
+
+    def _output_sender(self, batch: int, table: np.ndarray):
+        """``send(time_ns, values, status)``: the outputs at t_k from the kernel's output ``table`` (filled in
+        place each step), the state values at t_k and the status after the step (as :meth:`_publish_outputs`
+        and :meth:`_publish_batch_outputs`)."""
+        if batch > 1:
+            def send_batch(time_ns: int, values: np.ndarray, status: np.ndarray) -> None:
+                self._publish_batch_outputs(time_ns, _outputs_from_table(table, status), status)
+
+            return send_batch
+        writers, row = self._writers, table[0]
+        imu_writer, tyre_writer = writers[topics.IMU].encode, writers[topics.TYRE_LOAD].encode
+        odometry_writer = writers[topics.ODOMETRY].encode  # (the odometry at t_k: ``values``, the state then)
+        imu, tyre, odometry = self._imu.handle, self._tyre.handle, self._odometry.handle
+        angular = row[kernels.OUT_OMEGA:kernels.OUT_OMEGA + 3]
+        specific_force = row[kernels.OUT_SPECIFIC_FORCE:kernels.OUT_SPECIFIC_FORCE + 3]
+        tyre_load = row[kernels.OUT_TYRE_LOAD:kernels.OUT_TYRE_LOAD + 4]
+        roll_pitch_yaw = slice(kernels.OUT_ROLL, kernels.OUT_YAW + 1)
+        quaternion = topics.quaternion_from_euler
+
+        def send(time_ns: int, values: np.ndarray, status: np.ndarray) -> None:
+            if imu.get_subscription_count():
+                imu.publish_raw(imu_writer(time_ns, quaternion(*row[roll_pitch_yaw].tolist()), angular, specific_force))
+            if tyre.get_subscription_count():
+                tyre.publish_raw(tyre_writer(time_ns, effort=tyre_load))
+            if odometry.get_subscription_count():  # (only a recorder subscribes)
+                state = BusState(values, None, None, status, None)  # (the properties read ``values`` only)
+                odometry.publish_raw(odometry_writer(time_ns, state.position[0],
+                                                     quaternion(*state.euler_angles[0].tolist()),
+                                                     state.velocity_body[0], state.angular_velocity[0]))
+
+        return send
+
     def _model_failed(self, episode_id: str, state, k: int, dt: float) -> None:
         """The bus model flagged its state (BusState.status, ehers_vehicle.bus): the episode fails, naming it."""
         code = int(state.status[0])
@@ -481,6 +605,7 @@ class BusDynamicsNode(bench_node_class()):
         """The per-step writers of the strokes, tyre loads and IMU_BATCH for a batch of ``batch`` buses (names
         ``"<member>/<corner>"``, batch_contract; the single-bus names for one)."""
         names = batch_contract.joint_names(batch)
+        self._input_names[topics.DAMPER_FORCE] = names
         self._writers[topics.STROKE] = wire.JointStateWriter(names, ("position", "velocity"))
         self._writers[topics.TYRE_LOAD] = wire.JointStateWriter(names, ("effort",))
         self._writers[topics.IMU_BATCH] = wire.JointStateWriter(batch_contract.imu_names(batch), ("position",))
