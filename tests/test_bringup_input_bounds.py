@@ -91,3 +91,10 @@ def test_check_field_refuses_a_bad_value_anywhere_in_a_long_array(size):
         values[size - 1] = bad
         with pytest.raises(topics.InputFault, match="at step 3"):
             topics.check_field(values, topics.DAMPER_FORCE, "effort", 3)
+
+
+def test_check_field_takes_values_whose_sum_overflows():
+    """The short-array check sums the values (a NaN or inf makes the sum non-finite): finite values within the
+    bounds whose sum overflows (the command's bound is the largest float) are still accepted, value by value."""
+    values = np.full(4, 1e308)
+    assert topics.check_field(values, topics.LOAD_RESISTANCE_COMMAND, "data", 2) is values

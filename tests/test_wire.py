@@ -224,3 +224,46 @@ def test_the_examples_cdr_helper_reads_and_writes_rclpys_bytes():
         message = Float64MultiArray(data=values)
         message.layout.dim = [MultiArrayDimension(label="corner", size=len(values), stride=len(values))]
         assert list(joint_state_cdr.read_float64_array(serialize_message(message))) == values
+
+
+def test_fields_reads_the_expected_names_as_views_and_anything_else_as_none():
+    """``JointStateReader.fields``: the stamp and the asked fields of a message with exactly the expected names
+    in order; None (read it by name) for other names or order, a field without one value per name, big-endian."""
+    corners = ("LF", "LR", "RF", "RR")
+    reader = wire.JointStateReader()
+    writer = wire.JointStateWriter(corners, ("position", "velocity"))
+    for time_ns, offset in zip(STAMPS_NS, (0.0, 1.5, -2.25, 1e300)):  # the first parses, the others take the cache
+        position, velocity = np.arange(4.0) + offset, -np.arange(4.0) - offset
+        stamp, got_position, got_velocity = reader.fields(writer.encode(time_ns, position, velocity), corners,
+                                                          ("position", "velocity"))
+        assert stamp == time_ns and got_position.tolist() == position.tolist()
+        assert got_velocity.tolist() == velocity.tolist() and not got_position.flags.writeable
+    data = writer.encode(7, [1.0] * 4, [2.0] * 4)
+    assert reader.fields(data, corners, ("effort",)) is None  # effort is empty
+    assert reader.fields(data, ("LF", "RF", "LR", "RR"), ("position",)) is None  # another order: by name
+    reordered = wire.JointStateWriter(("RR", "RF", "LR", "LF"), ("position",)).encode(7, position=[4.0, 3.0, 2.0, 1.0])
+    assert reader.fields(reordered, corners, ("position",)) is None
+    assert reader.decode(reordered).position.tolist() == [4.0, 3.0, 2.0, 1.0]
+    assert reader.fields(data, corners, ("velocity",))[1].tolist() == [2.0] * 4  # back to the first layout
+    big = (b"\x00\x00\x00\x00" + struct.pack(">iI", 1, 7) + struct.pack(">I", 1) + b"\x00\x00\x00\x00"
+           + struct.pack(">I", 1) + struct.pack(">I", 3) + b"LF\x00\x00" + struct.pack(">II", 0, 0)
+           + struct.pack(">I", 1) + struct.pack(">d", -2.5))
+    assert reader.fields(big, ("LF",), ("effort",)) is None
+    with pytest.raises(wire.WireError, match="JointState"):
+        reader.fields(data[:-3], corners, ("position",))
+    names = tuple(_joint_names(8))  # a batch of two buses: member-major, a (2, 4) array written flat
+    batch = wire.JointStateWriter(names, ("effort",))
+    forces = np.arange(8.0).reshape(2, 4)
+    assert batch.encode(3, effort=forces) == batch.encode(3, effort=forces.reshape(-1))
+    assert reader.fields(batch.encode(3, effort=forces), names, ("effort",))[1].tolist() == list(range(8))
+    with pytest.raises(ValueError):
+        batch.encode(3, effort=np.arange(4.0))
+
+
+def test_imu_reader_does_not_take_another_frame_for_the_last_one():
+    """decode_imu keeps the last message's layout: a frame id of the same length is not mistaken for it."""
+    for frame_id in ("abc", "abd", "abc"):
+        data = wire.ImuWriter(frame_id).encode(5, (0.0, 0.0, 0.0, 1.0), (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+        for _ in range(2):
+            view = wire.decode_imu(data)
+            assert view.frame_id == frame_id and view.linear_acceleration.tolist() == [4.0, 5.0, 6.0]
