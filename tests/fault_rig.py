@@ -10,7 +10,8 @@ spoils one value per planned episode. ``--role intruder`` (full graph): sends on
 resistance, road, steer, stamp (the damper force stamped 1 ns off), rollover (a roll moment from step k on,
 within the force bound), command (a load-resistance command), duplicate (a second damper force).
 The episode id comes from ``/episode``; an episode not in the plan is answered cleanly. A fault is sent once,
-at the first step >= its step the process sees (the rig sees every step: exactly at it).
+at the first step >= its step the process sees (the rig sees every step: exactly at it; the intruder only the
+newest request each time it looks).
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ import rclpy
 from rclpy.duration import Duration
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.executors import ExternalShutdownException
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Float64MultiArray
@@ -132,8 +134,13 @@ def main() -> None:
         generator.publish(gen)
 
     node.create_subscription(DiagnosticStatus, topics.EPISODE, on_episode, qos(topics.EPISODE))
-    node.create_subscription(Clock, topics.CLOCK, on_clock, qos(topics.CLOCK), raw=True)
-    node.create_subscription(JointState, topics.STROKE, on_stroke, qos(topics.STROKE), raw=True)
+    # the rig answers every request; the intruder keeps only the newest (keep last 1): it acts at the first step
+    # >= the planned one it sees even when it runs behind the graph (a graph faster than its executor ended an
+    # episode before the intruder had worked through the requests queued for it, and the fault came too late)
+    requests = qos(topics.CLOCK) if rig else QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                                        durability=DurabilityPolicy.VOLATILE)
+    node.create_subscription(Clock, topics.CLOCK, on_clock, requests, raw=True)
+    node.create_subscription(JointState, topics.STROKE, on_stroke, requests, raw=True)
 
     def report_ready() -> None:
         # matched on this side is not yet matched on the units' side (a reader that has not discovered this
