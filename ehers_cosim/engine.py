@@ -180,11 +180,22 @@ def episode_result(scorer: EpisodeScorer, bus_state: BusState, started: float,
 
 
 class _RoadWindows:
-    """The batch's roads streamed in METRIC_CHUNK_STEPS-aligned windows (one :class:`EpisodeRoad` per seed):
-    elevations (n + 1, seeds, 4) and rates (n, seeds, 4) of the window holding a step, read in order."""
+    """The batch's roads streamed in METRIC_CHUNK_STEPS-aligned windows: elevations (n + 1, roads, 4) and
+    rates (n, roads, 4) of the window holding a step, read in order.
+
+    One :class:`EpisodeRoad` per distinct seed, not per member: a study's members share the road of one
+    seed (common random numbers), and generating it once per member cost more than the episode (batch 500,
+    4 s: 7.1 s against 2.4 s). All members on one seed give one road (axis 1 of size 1, broadcast over the
+    batch as for ``seeds=None``); otherwise each member's row is taken from its seed's road. The same numbers
+    either way: a road depends only on its seed (tests/test_engine_shared_roads.py)."""
 
     def __init__(self, conditions: EpisodeConditions, bus: BusParameters, seeds: Sequence[int]) -> None:
-        self._roads = [EpisodeRoad(conditions, bus.wheelbase_m, bus.track_front_m, seed) for seed in seeds]
+        distinct = list(dict.fromkeys(seeds))
+        self._roads = [EpisodeRoad(conditions, bus.wheelbase_m, bus.track_front_m, seed) for seed in distinct]
+        row_of = {seed: row for row, seed in enumerate(distinct)}
+        members = np.array([row_of[seed] for seed in seeds], dtype=np.intp)
+        #: each member's road row, None when the roads are already the members' (one road, or one per member)
+        self._members = None if len(distinct) in (1, len(seeds)) else members
         self._base = -1
         self._window: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -195,7 +206,10 @@ class _RoadWindows:
             if base != self._roads[0].next_step:
                 raise RuntimeError(f"road window of step {k} asked out of order (next is {self._roads[0].next_step})")
             windows = [road.next_window(METRIC_CHUNK_STEPS) for road in self._roads]
-            self._window = (np.stack([q for q, _ in windows], axis=1), np.stack([r for _, r in windows], axis=1))
+            elevations, rates = np.stack([q for q, _ in windows], axis=1), np.stack([r for _, r in windows], axis=1)
+            if self._members is not None:
+                elevations, rates = elevations[:, self._members], rates[:, self._members]
+            self._window = (elevations, rates)
             self._base = base
         return (*self._window, base)
 
