@@ -80,6 +80,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     episode.add_argument("--timeout-s", type=float, default=None,
                          help="longest wait for the result, s (default 60 s + 0.05 s per step)")
     episode.add_argument("--json", default=None, help="also write the result and what the nodes ran with here")
+    episode.add_argument("--units-outside", action="store_true",
+                         help="the units' topics are answered by a node outside the graph (a HIL rig, "
+                              "examples/external_rig.py) that serves no EHERS parameters: the result records "
+                              "none, and --set of an EHERS-unit parameter is refused")
     episode.set_defaults(graph_handler=_episode, graph_check=_check_episode)
 
     live = sub.add_parser("live", help="watch /metrics/live of the running (or next) episode until its result")
@@ -221,6 +225,9 @@ def _check_episode(arguments: argparse.Namespace) -> None:
         raise ParameterError(f"--timeout-s = {arguments.timeout_s!r} s is outside the allowed range (0, inf) s")
     arguments.condition_values = condition_values(arguments)
     arguments.unit_values, arguments.bus_values = split_assignments(arguments.set)
+    if arguments.units_outside and arguments.unit_values:
+        raise ParameterError(f"--set {next(iter(arguments.unit_values))}: an EHERS-unit parameter, but "
+                             "--units-outside says an outside node answers the units' topics (set it there)")
 
 
 def _episode(client, arguments: argparse.Namespace) -> int:
@@ -231,8 +238,15 @@ def _episode(client, arguments: argparse.Namespace) -> int:
     conditions_given, units, bus = arguments.condition_values, arguments.unit_values, arguments.bus_values
     _wait_for_service(client, arguments)
     client.set_parameters(topics.BUS_NODE, {**conditions_given, **bus})
-    client.set_parameters(topics.UNITS_NODE, units)
-    ran_with = client.ran_with()  # what the nodes hold as the episode starts (nothing else should change it now)
+    client.set_parameters(topics.UNITS_NODE, units)  # (none with --units-outside: refused in _check_episode)
+    # what the nodes hold as the episode starts (nothing else should change it now)
+    try:
+        ran_with = client.ran_with(units_in_graph=not arguments.units_outside)
+    except GraphError as error:
+        if topics.UNITS_NODE in str(error) and not arguments.units_outside:
+            raise GraphError(f"{error}; if an outside node (a HIL rig) answers the units' topics, "
+                             "pass --units-outside") from error
+        raise
     held = ran_with["conditions"]
     conditions = EpisodeConditions(**{**held, "comfort_k": tuple(held["comfort_k"])})
     printer = LivePrinter(client) if arguments.live else None

@@ -207,14 +207,17 @@ class EpisodeClient:
             raise GraphError(f"{node_name} answered {len(answer.values)} values for {len(names)} parameters")
         return {name: parameter_value_to_python(value) for name, value in zip(names, answer.values)}
 
-    def ran_with(self, watchdog=None) -> dict[str, object]:
+    def ran_with(self, watchdog=None, units_in_graph: bool = True) -> dict[str, object]:
         """The ``parameters`` section (ehers_cosim.parameter_record) as the nodes hold it: every
         EhersParameters field from ``ehers_units``, every BusParameters field and the episode conditions from
-        ``bus_dynamics``, read back through their ``get_parameters`` services."""
+        ``bus_dynamics``, read back through their ``get_parameters`` services.
+
+        ``units_in_graph=False``: an outside node (a HIL rig) answers the units' topics and serves no
+        parameters; the section then has no ``ehers`` part, and ``outside`` says who answered instead."""
         from ehers_interfaces.conditions import EpisodeConditions
         from ehers_vehicle.parameters import BusParameters
 
-        ehers = self.get_parameters(topics.UNITS_NODE, EhersParameters.field_names(), watchdog)
+        ehers = self.get_parameters(topics.UNITS_NODE, EhersParameters.field_names(), watchdog) if units_in_graph else None
         condition_names = list(condition_parameters(EpisodeConditions()))
         bus_names = list(bus_parameter_values(BusParameters()))
         values = self.get_parameters(topics.BUS_NODE, condition_names + bus_names, watchdog)
@@ -227,6 +230,9 @@ class EpisodeClient:
                 bus[name] = values[name]
         conditions = {name: values[name] for name in condition_names}
         conditions["comfort_k"] = [float(value) for value in conditions["comfort_k"]]
+        if ehers is None:
+            return {"bus": bus, "conditions": conditions,
+                    "outside": {topics.UNITS_NODE: "an outside node answered the units' topics; its parameters are its own"}}
         return {"ehers": ehers, "bus": bus, "conditions": conditions}
 
     # ------------------------------------------------------------------ episodes

@@ -10,6 +10,7 @@ at normal scheduling (``realtime_priority`` 0: a test takes no real-time priorit
 """
 from __future__ import annotations
 
+import json
 import math
 import subprocess
 import sys
@@ -66,3 +67,33 @@ def test_real_time_episode_at_1_khz_with_the_external_rig_reports_late_steps(tmp
     _report(request, f"\nreal time 1 kHz, external rig + controller, graph in {where}: {late} late steps of {steps} "
                      f"({100 * late / steps:.2f} %), step-start jitter p99 {figures['jitter_p99_ms']:.3f} ms, "
                      f"max {figures['jitter_max_ms']:.3f} ms")
+
+
+def test_ehers_graph_episode_with_the_rig_in_place_of_the_units_records_no_unit_parameters(tmp_path):
+    """``ehers graph episode`` against a graph whose units' topics the rig answers (the README's HIL recipe):
+    without ``--units-outside`` it stops before the episode, naming the flag (the units' parameter service
+    is missing, so the result could not record what the units ran with); with it the episode runs and the
+    result's parameters say who answered instead of holding unit parameters the rig never had."""
+    with Graph(without=["ehers_units"], log_dir=tmp_path / "logs", one_process=True) as graph:
+        rig = subprocess.Popen([sys.executable, str(ROOT / "examples" / "external_rig.py")], env=graph.environment,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        try:
+            command = [sys.executable, "-m", "ehers_bringup.cli", "graph", "--wait-s", "60", "episode",
+                       "--duration-s", "0.3", "--warmup-s", "2.2", "--seed", "3"]
+            refused = subprocess.run([*command, "--json", str(tmp_path / "refused.json")], env=graph.environment,
+                                     capture_output=True, text=True, timeout=600)
+            ran = subprocess.run([*command, "--units-outside", "--json", str(tmp_path / "hil.json")],
+                                 env=graph.environment, capture_output=True, text=True, timeout=600)
+        finally:
+            end_process(rig, timeout_s=10.0)
+    assert refused.returncode == 1, refused.stderr
+    assert "/ehers_units/get_parameters" in refused.stderr and "--units-outside" in refused.stderr
+    assert not (tmp_path / "refused.json").exists()
+    assert ran.returncode == 0, ran.stderr
+    result = json.loads((tmp_path / "hil.json").read_text())
+    assert result["state"] == "finished" and result["steps"] == EpisodeConditions(duration_s=0.3, warmup_s=2.2).total_steps
+    assert math.isfinite(result["a_v"]) and result["ENG"] > 0.0  # the rig's currents
+    parameters = result["parameters"]
+    assert "ehers" not in parameters and "ehers_units" in parameters["outside"]
+    assert parameters["conditions"]["seed"] == 3 and parameters["conditions"]["duration_s"] == 0.3
+    assert "tyre" in parameters["bus"]
