@@ -58,7 +58,8 @@ from ehers_common.atomic_output import check_output_file, write_json_atomic
 from ehers_common.validation import ParameterError
 from ehers_cosim.engine import road_profiles, run_episode
 from ehers_interfaces.conditions import EpisodeConditions
-from ehers_metrics.comfort import ComfortAccumulator
+from ehers_metrics.comfort import SEAT_WEIGHTINGS
+from ehers_metrics.weighting_digital import DEFAULT_DESIGN, WeightingFilter
 from ehers_metrics.episode_scorer import METRIC_CHUNK_STEPS, EpisodeScorer, EpisodeScores, scoreable_tyre_loads
 from ehers_optimizer.design_space import OPTIMISATION_VARIABLES, DesignSpace
 from ehers_optimizer.study_settings import StudySettings
@@ -179,7 +180,7 @@ def scorer_in(dtype, signals: dict[str, np.ndarray], conditions: EpisodeConditio
     float32 (whatever ``dtype``): the part of scorer32's error that is the filters' coefficients alone."""
     fs = 1.0 / conditions.step_s
     warmup, total = conditions.warmup_steps, conditions.total_steps
-    filters = ComfortAccumulator(fs, k=conditions.comfort_k)._filters
+    filters = [WeightingFilter(name, fs, (), DEFAULT_DESIGN) for name in SEAT_WEIGHTINGS]  # ComfortAccumulator's
     acceleration = signals["force"].astype(dtype).copy()  # (steps, batch, 3)
     acceleration[:, :, 2] -= dtype(gravity)
     sums = np.zeros((acceleration.shape[1], 3), dtype=dtype)

@@ -23,7 +23,6 @@ import numpy as np
 
 from ehers_common.validation import ParameterError, check_non_negative, check_positive
 from ehers_interfaces.conditions import PAPER_K  # the paper's multiplying factors kx, ky, kz (the episode's default)
-from ehers_metrics import score_kernels
 from ehers_metrics.weighting_analog import check_weighting_name
 from ehers_metrics.weighting_digital import (
     DEFAULT_DESIGN,
@@ -241,6 +240,8 @@ class ComfortAccumulator:
     def update_members(self, signal: np.ndarray, n: int, lo: int, hi: int) -> None:
         """:meth:`update`'s work for members lo .. hi - 1 of ``signal`` (3, members, >= n: the first n columns
         are the chunk; members flattened from batch_shape), without the GIL; then :meth:`samples_added`."""
+        from ehers_metrics import score_kernels  # numba: loaded with the first update, not on import
+
         score_kernels.comfort_update(lo, hi, signal, n, self._sos, self._section_count, self._unit_state,
                                      self._filter_state, not self._started, self._sum_squares, self._sum_fourth,
                                      self._peak, self._max_window_sum, self._window_squares)

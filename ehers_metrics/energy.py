@@ -17,7 +17,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ehers_common.validation import ParameterError, check_positive
-from ehers_metrics import score_kernels
 from ehers_metrics.corner_arrays import CORNERS, as_time_chunk, check_corner_array
 
 UNITS = CORNERS
@@ -107,6 +106,8 @@ class EnergyAccumulator:
         first n steps are the chunk; members flattened from batch_shape), load resistances (members, 1, 4)
         ohm, or (members, >= n, 4) per step; then :meth:`samples_added`. Refuses (ParameterError) a current
         that is not finite or a resistance not finite and > 0, before any change."""
+        from ehers_metrics import score_kernels  # numba: loaded with the first update, not on import
+
         code = score_kernels.energy_update(lo, hi, currents, load_resistance_ohm, n, self._sum_power,
                                            self._sum_quarter_power_squared)
         if code != score_kernels.OK:

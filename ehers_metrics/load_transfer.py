@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ehers_common.validation import ParameterError, check_finite, check_positive, check_range
-from ehers_metrics import score_kernels
 from ehers_metrics.corner_arrays import as_time_chunk, check_corner_array
 
 ROLLOVER_THRESHOLD = 1.0
@@ -114,6 +113,8 @@ class LoadTransferAccumulator:
         """:meth:`update`'s work for members lo .. hi - 1, without the GIL: tyre loads (members, >= n, 4) N (the
         first n steps are the chunk; members flattened from batch_shape); then :meth:`samples_added`. Refuses
         (ParameterError, load_transfer_ratio's) a load that is not finite or a total load <= 0, before any change."""
+        from ehers_metrics import score_kernels  # numba: loaded with the first update, not on import
+
         code = score_kernels.load_transfer_update(lo, hi, tyre_loads, n, self.sample_count, self.threshold,
                                                   self.dt_s, self.t0_s, self._peak, self._time, self._last_abs)
         if code != score_kernels.OK:
