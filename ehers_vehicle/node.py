@@ -2,7 +2,8 @@
 
 Lockstep (default): per communication step k it publishes ``/clock`` = t_k and the strokes stamped t_k,
 waits (at most ``step_timeout_s``) for ``/road_profile/road`` and ``/ehers_units/damper_force`` stamped t_k,
-then :func:`ehers_vehicle.bus.bus_exchange` gives the IMU, tyre loads and odometry at t_k (published,
+then the bus's compiled step (``kernels.advance``, the call :func:`ehers_vehicle.bus.bus_exchange` makes)
+gives the IMU, tyre loads and odometry at t_k (published,
 stamped t_k, each while someone subscribes) and the state at t_{k+1}: exactly the in-process engine's
 scheme. A missing answer ends the episode with an error naming the topic; nothing hangs.
 
@@ -88,6 +89,48 @@ class EpisodeFailure(RuntimeError):
 
 class EpisodeAborted(RuntimeError):
     """``/bus_dynamics/reset`` was called during the episode."""
+
+
+class _BusBuffers:
+    """The bus stepped by its compiled kernel on buffers made once: the lean step of both loops.
+
+    ``kernels.advance`` is the call ``BusModel.advance`` (``bus_exchange``) makes; here the state is
+    double-buffered (``values``, ``status``, ``event``: t_k; ``next_*``: t_k+1 after :meth:`advance`), the
+    output table at t_k is filled in place, and the inputs (``road``, ``rate``, ``force``, ``steer``,
+    ``setpoint``) are written by the caller, each checked on arrival (finite and within
+    topics.INPUT_BOUNDS, steer within the model's [-1, 1] rad), so the model's own checks are not repeated."""
+
+    def __init__(self, model: BusModel, state: BusState) -> None:
+        batch = model.batch
+        self.values, self.time_s, self.status, self.event = (np.array(part) for part in (
+            state.values, state.time_s, state.status, state.event_time_s))
+        self.setpoint = np.array(state.speed_setpoint_mps)
+        self.next_values, self.next_status, self.next_event = (np.empty_like(part) for part in (
+            self.values, self.status, self.event))
+        self.table = np.empty((batch, kernels.N_OUTPUT_COLUMNS))
+        self.road, self.rate, self.force, self.steer = (np.zeros((batch, 4)), np.zeros((batch, 4)),
+                                                        np.zeros((batch, 4)), np.zeros(batch))
+        self._tables, self._work = model._tables, model._work
+
+    def advance(self, dt: float) -> None:
+        """The output table at t_k and the state at t_k+1 (``next_*``) from the state and the inputs at t_k."""
+        kernels.advance(self.values, self.time_s, self.status, self.event, self.road, self.rate, self.force,
+                        self.steer, self.setpoint, dt, True, True, *self._tables, self.table, self.next_values,
+                        self.next_status, self.next_event, self._work)
+        self.time_s += dt  # (BusModel.advance's new state: time_s + dt)
+
+    def swap(self) -> None:
+        """t_k+1 becomes the current state."""
+        self.values, self.next_values = self.next_values, self.values
+        self.status, self.next_status = self.next_status, self.status
+        self.event, self.next_event = self.next_event, self.event
+
+    def state(self) -> BusState:
+        return BusState(self.values, self.time_s, self.setpoint, self.status, self.event)
+
+    def next_state(self) -> BusState:
+        """The state after :meth:`advance` (its ``time_s`` already t_k+1)."""
+        return BusState(self.next_values, self.time_s, self.setpoint, self.next_status, self.next_event)
 
 
 def bus_parameter_names() -> list[tuple[str, object]]:
@@ -443,8 +486,10 @@ class BusDynamicsNode(bench_node_class()):
         counted late. Returns the state after the last step, the late steps and each step's start lateness, s."""
         batch = model.batch
         wait_fraction = self.get_parameter("realtime_wait_fraction").value
-        steer, lateness, late_steps = np.zeros(batch), np.zeros(total), 0
+        lateness, late_steps = np.zeros(total), 0
         serve_every = max(1, round(REALTIME_SERVICE_INTERVAL_S / dt))
+        bus = _BusBuffers(model, state)
+        request, outputs = self._request_sender(batch), self._output_sender(batch, bus.table)
         road = rate = force = None
         for k in range(total):
             time_ns = k * step_ns
@@ -452,7 +497,7 @@ class BusDynamicsNode(bench_node_class()):
             scheduled = started + k * dt
             self._spin_until(lambda: False, scheduled, None)
             lateness[k] = time.monotonic() - scheduled
-            self._publish_request(time_ns, state)
+            request(time_ns, bus.values)
             present = lambda: time_ns in self._roads and time_ns in self._forces  # noqa: E731
             on_time = self._spin_until(present, scheduled + wait_fraction * dt, None)
             if not on_time:
@@ -463,23 +508,22 @@ class BusDynamicsNode(bench_node_class()):
             self._prune(time_ns)
             if self._failure is not None:  # a bad input (of this step, or a late one reported meanwhile)
                 raise self._failure
-            steer[:] = self._steer
+            bus.road[:] = road  # every bus on the one road
+            bus.rate[:] = rate
+            bus.force[:] = force
+            bus.steer.fill(self._steer)
             if command is not None:  # a route: step k's speed command, as ehers_cosim.drive.run_drive gives it
-                state.speed_setpoint_mps[:] = command[k]
-            outputs, next_state = bus_exchange(model, state, np.broadcast_to(road, (batch, 4)),
-                                               np.broadcast_to(rate, (batch, 4)), force, steer, dt)
-            if batch == 1 and next_state.status[0]:
-                self._model_failed(episode_id, next_state, k, dt)
-            if batch == 1:
-                self._publish_outputs(time_ns, state, outputs)
-            else:
-                self._publish_batch_outputs(time_ns, outputs, next_state.status)
+                bus.setpoint[:] = command[k]
+            bus.advance(dt)
+            if batch == 1 and bus.next_status[0]:
+                self._model_failed(episode_id, bus.next_state(), k, dt)
+            outputs(time_ns, bus.values, bus.next_status)
             if k % serve_every == 0:
                 self._steps.serve_if_due()  # the reset service, acknowledgements: between steps
             if self._abort:
                 raise EpisodeAborted()
-            state = next_state
-        return state, late_steps, lateness
+            bus.swap()
+        return bus.state(), late_steps, lateness
 
     def _lockstep_steps(self, episode_id: str, model: BusModel, state: BusState, dt: float, step_ns: int, total: int,
                         timeout: float, command) -> BusState:
@@ -488,25 +532,19 @@ class BusDynamicsNode(bench_node_class()):
         (``kernels.advance`` with the outputs at t_k and the state at t_k+1, the call ``bus_exchange`` makes,
         as the engine's compiled loop calls it), the request of step k+1, the outputs at t_k.
 
-        Fewer Python calls per step than ``bus_exchange``: the buffers (state double-buffered, output
-        table, inputs) are made once and the kernel writes into them; the model's input checks are not
-        repeated (each input was checked on arrival: finite and within topics.INPUT_BOUNDS, steer within the
-        model's [-1, 1] rad); ``command``: a route's speed command per step."""
+        Fewer Python calls per step than ``bus_exchange``: :class:`_BusBuffers`; ``command``: a route's speed
+        command per step."""
         batch = model.batch
-        values, time_s, status, event = (np.array(part) for part in (state.values, state.time_s, state.status,
-                                                                    state.event_time_s))
-        setpoint = np.array(state.speed_setpoint_mps)
-        spare_values, spare_status, spare_event = np.empty_like(values), np.empty_like(status), np.empty_like(event)
-        table, work, tables = np.empty((batch, kernels.N_OUTPUT_COLUMNS)), model._work, model._tables
-        road, rate, force, steer = np.zeros((batch, 4)), np.zeros((batch, 4)), np.zeros((batch, 4)), np.zeros(batch)
-        advance, roads, forces, awaited, spin = kernels.advance, self._roads, self._forces, self._awaited, self._steps
+        bus = _BusBuffers(model, state)
+        road, rate, force, steer = bus.road, bus.rate, bus.force, bus.steer
+        roads, forces, awaited, spin = self._roads, self._forces, self._awaited, self._steps
         monotonic = time.monotonic
-        request, outputs = self._request_sender(batch), self._output_sender(batch, table)
+        request, outputs = self._request_sender(batch), self._output_sender(batch, bus.table)
         for k in range(total):
             time_ns = k * step_ns
             self._step = k
             if k == 0:
-                request(time_ns, values)
+                request(time_ns, bus.values)
             deadline = None
             while time_ns not in roads or time_ns not in forces:
                 if self._failure is not None:
@@ -531,25 +569,22 @@ class BusDynamicsNode(bench_node_class()):
             force[:] = force_k
             steer.fill(self._steer)
             if command is not None:  # a route: step k's speed command, as ehers_cosim.drive.run_drive gives it
-                setpoint[:] = command[k]
-            advance(values, time_s, status, event, road, rate, force, steer, setpoint, dt, True, True, *tables, table,
-                    spare_values, spare_status, spare_event, work)
-            time_s += dt  # (BusModel.advance's new state: time_s + dt)
-            if batch == 1 and spare_status[0]:
-                self._model_failed(episode_id, BusState(spare_values, time_s, setpoint, spare_status, spare_event), k, dt)
+                bus.setpoint[:] = command[k]
+            bus.advance(dt)
+            if batch == 1 and bus.next_status[0]:
+                self._model_failed(episode_id, bus.next_state(), k, dt)
             if k + 1 < total:  # the next request first: the units work while we publish
-                request(time_ns + step_ns, spare_values)
-            outputs(time_ns, values, spare_status)
+                request(time_ns + step_ns, bus.next_values)
+            outputs(time_ns, bus.values, bus.next_status)
             spin.serve_if_due()  # the reset service, acknowledgements: between steps
             if self._abort:
                 raise EpisodeAborted()
-            values, spare_values, status, spare_status, event, spare_event = (spare_values, values, spare_status, status,
-                                                                             spare_event, event)
-        return BusState(values, time_s, setpoint, status, event)
+            bus.swap()
+        return bus.state()
 
     def _request_sender(self, batch: int):
-        """``send(time_ns, values)``: step k's request from the state values (batch, N_STATES) at t_k (as
-        :meth:`_publish_request`)."""
+        """``send(time_ns, values)``: step k's request from the state values (batch, N_STATES) at t_k: the
+        strokes (ehers_units answer; first, their answer takes longer) and the time (road_profile answers)."""
         stroke_writer, clock_writer = self._writers[topics.STROKE].encode, self._writers[topics.CLOCK].encode
         send_stroke, send_clock = self._stroke.handle.publish_raw, self._clock_publisher.handle.publish_raw
         step_ns = self._step_ns
@@ -563,8 +598,8 @@ class BusDynamicsNode(bench_node_class()):
 
     def _output_sender(self, batch: int, table: np.ndarray):
         """``send(time_ns, values, status)``: the outputs at t_k from the kernel's output ``table`` (filled in
-        place each step), the state values at t_k and the status after the step (as :meth:`_publish_outputs`
-        and :meth:`_publish_batch_outputs`)."""
+        place each step), the state values at t_k and the status after the step: one bus's IMU, tyre loads
+        and odometry, or a batch's (:meth:`_publish_batch_outputs`), each while someone subscribes."""
         if batch > 1:
             def send_batch(time_ns: int, values: np.ndarray, status: np.ndarray) -> None:
                 self._publish_batch_outputs(time_ns, _outputs_from_table(table, status), status)
@@ -615,14 +650,6 @@ class BusDynamicsNode(bench_node_class()):
             for stamp in [stamp for stamp in store if stamp <= time_ns]:
                 del store[stamp]
 
-    def _publish_request(self, time_ns: int, state) -> None:
-        """Step k's request: the strokes at t_k (ehers_units answer; first, their answer takes longer) and the
-        time (road_profile answers)."""
-        self._requested = time_ns // self._step_ns
-        writers = self._writers
-        self._stroke.publish(writers[topics.STROKE].encode(time_ns, position=state.stroke, velocity=state.stroke_rate))
-        self._clock_publisher.publish(writers[topics.CLOCK].encode(time_ns))
-
     def _batch_writers(self, batch: int) -> None:
         """The per-step writers of the strokes, tyre loads and IMU_BATCH for a batch of ``batch`` buses (names
         ``"<member>/<corner>"``, batch_contract; the single-bus names for one)."""
@@ -641,21 +668,6 @@ class BusDynamicsNode(bench_node_class()):
                 time_ns, position=batch_contract.imu_batch_table(outputs, status)))
         if topics.has_subscribers(self._tyre):
             self._tyre.publish(writers[topics.TYRE_LOAD].encode(time_ns, effort=outputs.tyre_load))
-
-    def _publish_outputs(self, time_ns: int, state, outputs) -> None:
-        """IMU, tyre loads and odometry at t_k (``state`` is the bus at t_k, ``outputs`` its outputs); a topic
-        nobody subscribes to is skipped."""
-        writers = self._writers
-        if topics.has_subscribers(self._imu):
-            attitude = topics.quaternion_from_euler(float(outputs.roll[0]), float(outputs.pitch[0]), float(outputs.yaw[0]))
-            self._imu.publish(writers[topics.IMU].encode(time_ns, attitude, outputs.imu_angular_velocity[0],
-                                                         outputs.imu_specific_force[0]))
-        if topics.has_subscribers(self._tyre):
-            self._tyre.publish(writers[topics.TYRE_LOAD].encode(time_ns, effort=outputs.tyre_load[0]))
-        if topics.has_subscribers(self._odometry):
-            attitude = topics.quaternion_from_euler(*(float(value) for value in state.euler_angles[0]))
-            self._odometry.publish(writers[topics.ODOMETRY].encode(
-                time_ns, state.position[0], attitude, state.velocity_body[0], state.angular_velocity[0]))
 
 
 def _latest(store: dict, time_ns: int, fallback):
