@@ -5,7 +5,8 @@ was lost, a process started by hand), and a graph started next to it would share
 answering one episode gave a level-OK result with wrong values. :func:`foreign_participants` joins the
 domain with a scan node of its own, waits up to ``wait_s`` for discovery (on localhost an existing
 participant usually answers within tens of milliseconds, at worst at its next periodic announcement: see
-SCAN_WAIT_S) and returns the nodes and the topics with publishers it sees, its own excluded.
+SCAN_WAIT_S; having found something it waits the whole window, so the refusal names all of it) and returns
+the nodes and the topics with publishers it sees, its own excluded.
 """
 from __future__ import annotations
 
@@ -20,7 +21,10 @@ import time
 #: with three busy loops on the two cores (40 scans each); a 3 s wait missed it on CI. The wait is one
 #: announcement period plus a 2 s margin for load; every graph start on an empty domain pays it.
 SCAN_WAIT_S = 5.0
-#: Once something is found, how long the scan waits more for the rest of it and the node names, s.
+#: Once something is found, the scan still waits out its whole discovery window (``wait_s``) and at least this
+#: long for the rest of it and the node names, s: a participant that has just answered another newcomer is
+#: heard only at its next periodic announcement (SCAN_WAIT_S), so one found first is not all there is (a
+#: refusal that waited 1 s named a probe and missed the intruder beside it on CI).
 NAME_WAIT_S = 1.0
 UNKNOWN = "_NODE_NAME_UNKNOWN_"
 #: Topics every rclpy node publishes (they name no extra participant by themselves).
@@ -41,7 +45,7 @@ def foreign_participants(domain_id: int, wait_s: float = SCAN_WAIT_S) -> list[st
         while not (found := _participants(node, name)) and time.monotonic() < deadline:
             time.sleep(0.05)
         if found:  # the rest of a graph is discovered over the next moments, names after endpoints
-            time.sleep(NAME_WAIT_S)
+            time.sleep(max(NAME_WAIT_S, deadline - time.monotonic()))
             found = _participants(node, name)
         return found
     finally:
